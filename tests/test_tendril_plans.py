@@ -1,5 +1,6 @@
 """Findings of the paper-1 Tendril plans that one plan's expectations cannot state: in the box, every strike of the
-flap — the flap swinging back into the tendril after its tape broke — is a DIM true positive."""
+flap — the flap swinging back into the tendril after its tape broke — is a DIM true positive; a plate tap is one
+contact; coarse encoders cost the DIM more recall than the LVN in this plant."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,7 +10,8 @@ import numpy as np
 from harness.environment import Flap
 from harness.plan.loader import load_plan
 from harness.result import build_result
-from harness.runner import Run, RunOptions
+from harness.runner import Run, RunOptions, execute_plan
+from harness.truth import truth_episodes
 
 PLANS = Path(__file__).resolve().parents[1] / "test_plans" / "tendril"
 
@@ -44,6 +46,20 @@ def test_every_flap_strike_is_found_by_the_dim():
              and e["t_true"] is not None]
     for strike in strikes:
         assert any(abs(t_true - strike) < 0.05 for t_true in found), (strike, found)
+
+
+def test_one_plate_stroke_is_one_contact_episode():
+    """The plate-tap plan's premise: each stroke touches the tip once (no bounce back onto the plate), at the time
+    the plan's comment gives, from lateral directions the stroke's normal names."""
+    loaded = load_plan(PLANS / "static-plate-taps.toml")
+    record = execute_plan(loaded, RunOptions())
+    episodes = truth_episodes(record.traces, loaded.plan.plan.step, None)
+    plates = loaded.plan.impact
+    assert len(episodes) == len(plates) == 5
+    for episode, expected_onset in zip(episodes, [1.0 + 5 * i for i in range(5)]):
+        assert abs(episode.onset - expected_onset) < 0.01
+        assert episode.duration < 0.02
+        assert 0.2 < episode.peak < 3.0
 
 
 def _recall_at_no_false_alarm(loaded, detector: str, taps: list[float]) -> float:
