@@ -1,9 +1,11 @@
 """The Tendril DUT node: µs per step of ContinuumNode (decode + E2E checks, estimation, five detectors, events,
 goal tracking, inverse statics, command, diagnostics, heartbeat), measured in place in a closed-loop run, and the
-closed loop's real-time factor with this node. Prints figures; asserts nothing."""
+closed loop's real-time factor with this node, and where the node's time goes (each stage's method timed in place;
+the timing wrappers themselves add ≈ 0.3 µs per call). Prints figures; asserts nothing."""
 from __future__ import annotations
 
 import time
+from collections import defaultdict
 from pathlib import Path
 
 from harness import fmus
@@ -13,8 +15,11 @@ from harness.runner import Run, RunOptions
 PLAN = Path(__file__).resolve().parents[1] / "test_plans" / "tendril" / "moving-taps.toml"
 
 
-def main() -> None:
-    fmus.ensure_built()
+REPEATS = 3     # this host's timing varies by ±20 % from run to run: report the best and the median
+
+
+def timed_run() -> tuple[float, float, float]:
+    """One closed-loop run: (node s per sample, loop s per step, simulated s per wall s)."""
     run = Run(load_plan(PLAN), RunOptions())
     spent = [0.0]
     original_build = run._build
@@ -34,11 +39,70 @@ def main() -> None:
     started = time.perf_counter()
     record = run.execute()
     wall = time.perf_counter() - started
-    steps = record.step_count
-    print(f"ContinuumNode in the moving-taps plan ({record.duration:g} s, tuned-moving, diag on):")
-    print(f"  node: {spent[0] / steps * 1e6:.1f} us per sample (target <= 50 us)")
-    print(f"  closed loop with this node: {record.duration / wall:.1f}x real time (target >= 10x), "
-          f"{wall / steps * 1e6:.0f} us per step")
+    return spent[0] / record.step_count, wall / record.step_count, record.duration / wall
+
+
+STAGES = (  # (label, path from the node to the object, method)
+    ("frames in: SYNC + sensor frames, E2E checks, decodes", "", "_receive"),
+    ("sensing: estimation + five detectors + event logic", "bank", "update"),
+    ("  of which estimation: θ, low-pass, rates, J_θ", "bank.estimator", "update"),
+    ("goal tracking", "tracker", "update"),
+    ("inverse statics", "statics", "motor_positions"),
+    ("command: statics + E2E encode + send", "", "_command"),
+    ("diagnostics frame (CAN FD)", "", "_send_diag"),
+    ("reports: events, map, mode, version, diag, heartbeat", "", "_report"),
+)
+
+
+def stage_budget() -> tuple[dict[str, float], float]:
+    """µs per sample of each stage of one closed-loop run, and the whole step."""
+    run = Run(load_plan(PLAN), RunOptions())
+    spent: dict[str, float] = defaultdict(float)
+    original_build = run._build
+
+    def wrap(owner, method: str, label: str) -> None:
+        inner = getattr(owner, method)
+        clock = time.perf_counter
+
+        def timed(*args):
+            started = clock()
+            result = inner(*args)
+            spent[label] += clock() - started
+            return result
+
+        setattr(owner, method, timed)
+
+    def build_and_wrap() -> None:
+        original_build()
+        node = run.dut
+        for label, path, method in STAGES:
+            owner = node
+            for part in filter(None, path.split(".")):
+                owner = getattr(owner, part)
+            wrap(owner, method, label)
+        wrap(node, "step", "whole step")
+
+    run._build = build_and_wrap
+    record = run.execute()
+    per_sample = {label: seconds / record.step_count * 1e6 for label, seconds in spent.items()}
+    return per_sample, per_sample.pop("whole step")
+
+
+def main() -> None:
+    fmus.ensure_built()
+    runs = sorted(timed_run() for _ in range(REPEATS))
+    node = sorted(r[0] for r in runs)
+    loop = sorted(r[1] for r in runs)
+    factor = sorted(r[2] for r in runs)
+    print(f"ContinuumNode in the moving-taps plan (tuned-moving, diag on), best / median of {REPEATS} runs:")
+    print(f"  node: {node[0] * 1e6:.1f} / {node[REPEATS // 2] * 1e6:.1f} us per sample (target <= 50 us)")
+    print(f"  closed loop with this node: {factor[-1]:.1f}x / {factor[REPEATS // 2]:.1f}x real time (target >= 10x), "
+          f"{loop[0] * 1e6:.0f} / {loop[REPEATS // 2] * 1e6:.0f} us per step")
+    stages, whole = stage_budget()
+    print("  where the node's time goes (one run, stages nest as listed):")
+    for label, _, _ in STAGES:
+        print(f"    {label:55s} {stages[label]:6.1f} us")
+    print(f"    {'whole step (with the wrappers)':55s} {whole:6.1f} us")
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ that classifies a frame as ok, lost-before, frozen, corrupted or wrong length.""
 from __future__ import annotations
 
 import enum
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -36,10 +37,15 @@ _CRC8_TABLE = _crc8_table()
 
 def crc8_autosar(data: bytes) -> int:
     """CRC-8/AUTOSAR (0x2F) of `data`."""
-    register = CRC8_INIT
+    return _crc8_register(CRC8_INIT, data) ^ CRC8_XOR_OUT
+
+
+def _crc8_register(register: int, data: bytes) -> int:
+    """The CRC register after feeding `data` into it (no final XOR): lets a fixed prefix be fed once."""
+    table = _CRC8_TABLE
     for byte in data:
-        register = _CRC8_TABLE[register ^ byte]
-    return register ^ CRC8_XOR_OUT
+        register = table[register ^ byte]
+    return register
 
 
 def next_counter(counter: int) -> int:
@@ -67,6 +73,11 @@ class E2ELayout:
     def protected(self) -> bool:
         return self.crc_index is not None
 
+    @functools.cached_property
+    def data_id_register(self) -> int:
+        """The CRC register after the data id, the same for every frame of the message."""
+        return _crc8_register(CRC8_INIT, self.data_id.to_bytes(2, "little"))
+
 
 def e2e_layout(message: Message) -> E2ELayout:
     """The E2E layout from the DBC: signals with attribute E2ERole = Counter / Crc, message attribute E2EDataId."""
@@ -78,8 +89,15 @@ def e2e_layout(message: Message) -> E2ELayout:
         if crc_signal.length != 8 or crc_signal.start % 8 or crc_signal.byte_order != "little_endian":
             raise ContractError(f"{message.name}.{crc_signal.name}: an E2E checksum must be one whole byte")
         crc_byte = crc_signal.start // 8
+    counter_index = roles.get("Counter")
+    if counter_index is not None:
+        counter_signal = message.signals[counter_index]
+        if counter_signal.length != 4 or counter_signal.is_signed or counter_signal.scale != 1 \
+                or counter_signal.offset != 0:
+            raise ContractError(f"{message.name}.{counter_signal.name}: an E2E counter must be an unsigned 4-bit "
+                                f"raw value (0..15)")
     data_id = int(dbc_attribute(message, "E2EDataId", 0) or 0)  # type: ignore[arg-type]
-    return E2ELayout(message.name, message.length, data_id, roles.get("Counter"), crc_index, crc_byte)
+    return E2ELayout(message.name, message.length, data_id, counter_index, crc_index, crc_byte)
 
 
 def frame_checksum(layout: E2ELayout, data: bytes) -> int:
@@ -87,7 +105,8 @@ def frame_checksum(layout: E2ELayout, data: bytes) -> int:
     k = layout.crc_byte
     if k is None:
         raise ContractError(f"{layout.message}: the message has no E2E checksum")
-    return crc8_autosar(layout.data_id.to_bytes(2, "little") + data[:k] + data[k + 1:])
+    register = _crc8_register(layout.data_id_register, data[:k])
+    return _crc8_register(register, data[k + 1:]) ^ CRC8_XOR_OUT
 
 
 def protect(layout: E2ELayout, data: bytes) -> bytes:
@@ -149,6 +168,14 @@ class FrameCheck:
         return self.status in (FrameStatus.OK, FrameStatus.LOST)
 
 
+# FrameCheck is immutable: the common outcomes are made once and shared.
+_OK = FrameCheck(FrameStatus.OK)
+_OK_AT = tuple(FrameCheck(FrameStatus.OK, counter) for counter in range(COUNTER_MODULO))
+_FROZEN_AT = tuple(FrameCheck(FrameStatus.FROZEN, counter) for counter in range(COUNTER_MODULO))
+_CORRUPTED = FrameCheck(FrameStatus.CORRUPTED)
+_WRONG_LENGTH = FrameCheck(FrameStatus.WRONG_LENGTH)
+
+
 class E2EChecker:
     """Receiver-side check of one message's frames, in arrival order. The first frame after construction or
     reset() is ok (nothing to compare with); a gap of 16 frames is indistinguishable from none."""
@@ -162,19 +189,20 @@ class E2EChecker:
         self.last_counter = None
 
     def check(self, data: bytes) -> FrameCheck:
-        if len(data) != self.layout.length:
-            return FrameCheck(FrameStatus.WRONG_LENGTH)
-        if self.layout.crc_byte is not None and data[self.layout.crc_byte] != frame_checksum(self.layout, data):
-            return FrameCheck(FrameStatus.CORRUPTED)
-        if self.layout.counter_index is None:
-            return FrameCheck(FrameStatus.OK)
-        counter = int(self.codec.decode_raw(data)[self.layout.counter_index])
+        layout = self.layout
+        if len(data) != layout.length:
+            return _WRONG_LENGTH
+        if layout.crc_byte is not None and data[layout.crc_byte] != frame_checksum(layout, data):
+            return _CORRUPTED
+        if layout.counter_index is None:
+            return _OK
+        counter = int(self.codec.decode_raw(data)[layout.counter_index])
         previous, self.last_counter = self.last_counter, counter
         if previous is None:
-            return FrameCheck(FrameStatus.OK, counter)
+            return _OK_AT[counter]
         gap = counter_gap(previous, counter)
         if gap == 0:
-            return FrameCheck(FrameStatus.FROZEN, counter)
+            return _FROZEN_AT[counter]
         if gap == 1:
-            return FrameCheck(FrameStatus.OK, counter)
+            return _OK_AT[counter]
         return FrameCheck(FrameStatus.LOST, counter, lost=gap - 1)

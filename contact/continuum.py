@@ -74,6 +74,8 @@ class ContinuumNode:
         self.command = E2ESender(codecs[command])
         self.events = EventEncoder(self.robot)
         self.diag_codec = codecs_for(self.robot, diag=True, strict=False)["DetectorOutputs"] if self.diag else None
+        if self.diag_codec is not None:
+            self._diag_detectors, self._diag_order = self._diag_layout()
         self.mode_codec = codecs["ControllerMode"]
         self.version_codec = codecs["Version"]
         self.stopped = False
@@ -195,17 +197,26 @@ class ContinuumNode:
 
     def _send_diag(self, t_ns: int) -> None:
         """Every detector's output of this sample, as raw values (the time stays an exact integer of ns)."""
-        outputs, above, direction = self.bank.outputs(), self.bank.above(), self.bank.dim_direction()
-        values: dict[str, float | int] = {"DiagSyncCounter": self.sync.counter, "DiagSampleTime": int(t_ns),
-                                          "DimDirectionX": direction[0], "DimDirectionY": direction[1],
-                                          "DimDirectionZ": direction[2]}
-        for detector, field in DIAG_SIGNALS.items():
-            values[field] = outputs.get(detector, math.nan)
-            values[f"{field}Above"] = int(above.get(detector, False))
+        detectors = self._diag_detectors
+        direction = self.bank.dim_direction()
+        sources = [self.sync.counter, int(t_ns), direction[0], direction[1], direction[2]]
+        sources.extend([math.nan if d is None else d.value for d in detectors])
+        sources.extend([0 if d is None else int(d.above) for d in detectors])
         codec = self.diag_codec
-        data = codec.encode_raw([values[name] for name in codec.signal_names])
+        data = codec.encode_raw([sources[i] for i in self._diag_order])
         self.diag.send(can.Message(arbitration_id=codec.frame_id, data=data, is_fd=True, bitrate_switch=True,
                                    is_extended_id=False, check=False))
+
+    def _diag_layout(self) -> tuple[list, list[int]]:
+        """The detectors in DIAG_SIGNALS order (None where the preset runs none) and, for each diag signal in codec
+        order, its place in the per-sample source list of `_send_diag`."""
+        detectors = [self.bank.detectors.get(detector) for detector in DIAG_SIGNALS]
+        fields = list(DIAG_SIGNALS.values())
+        places = {"DiagSyncCounter": 0, "DiagSampleTime": 1, "DimDirectionX": 2, "DimDirectionY": 3,
+                  "DimDirectionZ": 4}
+        places.update({field: 5 + k for k, field in enumerate(fields)})
+        places.update({f"{field}Above": 5 + len(fields) + k for k, field in enumerate(fields)})
+        return detectors, [places[name] for name in self.diag_codec.signal_names]
 
     def _send(self, frame_id: int, data: bytes) -> None:
         self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, check=False))

@@ -51,15 +51,16 @@ class InverseStatics:
 
     def motor_positions(self, theta: Vector2) -> tuple[float, float, float]:
         m = self.model
-        stiffening = 1.5 * m.k_t * m.R * m.R
+        tx, ty = theta
         ex, ey = self.elastic_moment(theta)
-        mx, my = ex + stiffening * theta[0], ey + stiffening * theta[1]
+        stiffening = 1.5 * m.k_t * m.R * m.R
+        mx, my = ex + stiffening * tx, ey + stiffening * ty
         scale = 2.0 / (3.0 * m.k_t * m.R)
         reel = [scale * (ux * mx + uy * my) for ux, uy in TENDON_DIRECTIONS]
-        tension = [m.T0 + m.k_t * (u - m.R * (ux * theta[0] + uy * theta[1]))
-                   for u, (ux, uy) in zip(reel, TENDON_DIRECTIONS)]
-        common = max(0.0, (MIN_TENSION - min(tension)) / m.k_t)
-        return tuple(u + common for u in reel)  # type: ignore[return-value]
+        # the slackest tendon's tension T0 + k_t (u_i − R u_iᵀθ) decides the common reel-in
+        slackest = min(u - m.R * (ux * tx + uy * ty) for u, (ux, uy) in zip(reel, TENDON_DIRECTIONS))
+        common = max(0.0, (MIN_TENSION - m.T0) / m.k_t - slackest)
+        return reel[0] + common, reel[1] + common, reel[2] + common
 
     def tensions(self, theta: Vector2) -> tuple[float, float, float]:
         """Minimum-norm model tensions T0 + (2/(3R)) u_iᵀ(K_b θ − J_θᵀ m g) (MODELS.md §3), raised in common so

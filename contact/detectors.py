@@ -7,12 +7,11 @@ from collections.abc import Callable, Iterable
 from typing import ClassVar
 
 from contact.estimation import SampleState
-from contact.kinematics import Jacobian, Number, jacobian, jacobian_times, jacobian_transpose_times
+from contact.kinematics import Jacobian, Number, jacobian_rates, jacobian_times, jacobian_transpose_times
 from contact.presets import Preset, TendrilModel
 
 NAN = math.nan
 NAN3 = (NAN, NAN, NAN)
-KINETIC_GRADIENT_STEP = 1e-4     # rad, central-difference step of ∂T/∂θ in the momentum observer
 
 DETECTORS: dict[str, type[Detector]] = {}
 
@@ -76,38 +75,27 @@ def lost_wrench_residual(K_b: float, weight: tuple[float, float, float], Qx: Num
 
 class ObserverTerms:
     """The momentum observer's model terms (MODELS.md §6) for the tip mass: p = M(θ)θ̇ and τ + β with
-    τ = R Uᵀ T − K_b θ − B θ̇, β = ∂T/∂θ (central differences of T = ½ m|J θ̇|²) + J_θᵀ m g⃗ (= −∇V)."""
+    τ = R Uᵀ T − K_b θ − B θ̇, β = ∂T/∂θ + J_θᵀ m g⃗ (= −∇V), where T = ½ m|J_θ θ̇|² and
+    ∂T/∂θ_k = m (J_θ θ̇)·(∂J_θ/∂θ_k θ̇) in closed form."""
 
-    def __init__(self, model: TendrilModel, jacobian_of: Callable = jacobian, step: float = KINETIC_GRADIENT_STEP):
+    def __init__(self, model: TendrilModel, rates_of: Callable = jacobian_rates):
         self.model = model
-        self.jacobian_of = jacobian_of
-        self.step = step
+        self.rates_of = rates_of
         self.weight = tip_weight(model)
 
-    def momentum(self, J: Jacobian, dqx: Number, dqy: Number) -> tuple[Number, Number]:
-        """p = m J_θᵀ J_θ θ̇."""
+    def evaluate(self, Qx: Number, Qy: Number, tx: Number, ty: Number, dqx: Number, dqy: Number,
+                 J: Jacobian) -> tuple[Number, Number, Number, Number]:
+        """(p_x, p_y, (τ + β)_x, (τ + β)_y) at one sample: p = m J_θᵀ J_θ θ̇ and
+        τ + β = (R Uᵀ T − K_b θ + J_θᵀ m g⃗) − B θ̇ + ∂T/∂θ, with ∂T/∂θ_k = m (J_θ θ̇)·(∂J_θ/∂θ_k θ̇)."""
+        model = self.model
+        m = model.m_tip
         vx, vy, vz = jacobian_times(J, dqx, dqy)
         px, py = jacobian_transpose_times(J, vx, vy, vz)
-        m = self.model.m_tip
-        return m * px, m * py
-
-    def effort(self, Qx: Number, Qy: Number, tx: Number, ty: Number, dqx: Number, dqy: Number,
-               J: Jacobian) -> tuple[Number, Number]:
-        """τ + β = (R Uᵀ T − K_b θ + J_θᵀ m g⃗) − B θ̇ + ∂T/∂θ."""
-        model = self.model
+        (ax, ay, az), (bx, by, bz) = self.rates_of(model.s, tx, ty, dqx, dqy)
         sx, sy = lost_wrench_residual(model.K_b, self.weight, Qx, Qy, tx, ty, J)
-        dTx, dTy = self._kinetic_gradient(tx, ty, dqx, dqy)
-        return sx - model.B * dqx + dTx, sy - model.B * dqy + dTy
-
-    def _kinetic_gradient(self, tx, ty, dqx, dqy):
-        e = self.step
-        scale = 0.25 * self.model.m_tip / e            # ½ m · 1/(2ε)
-        return (scale * (self._speed2(tx + e, ty, dqx, dqy) - self._speed2(tx - e, ty, dqx, dqy)),
-                scale * (self._speed2(tx, ty + e, dqx, dqy) - self._speed2(tx, ty - e, dqx, dqy)))
-
-    def _speed2(self, tx, ty, dqx, dqy):
-        vx, vy, vz = jacobian_times(self.jacobian_of(self.model.s, tx, ty), dqx, dqy)
-        return vx * vx + vy * vy + vz * vz
+        return (m * px, m * py,
+                sx - model.B * dqx + m * (vx * ax + vy * ay + vz * az),
+                sy - model.B * dqy + m * (vx * bx + vy * by + vz * bz))
 
 
 # --- the detectors ---------------------------------------------------------------------------------------------------
@@ -218,14 +206,12 @@ class MomentumObserver(Detector):
         if not (state.valid and state.settled and state.tensions_valid and state.tensions_settled):
             self._last_n = None
             return NAN
-        J = state.jacobian
         dqx, dqy = state.dtheta_f
-        px, py = self.terms.momentum(J, dqx, dqy)
+        Qx, Qy = state.tension_moment_f
+        tx, ty = state.theta_f
+        px, py, fx, fy = self.terms.evaluate(Qx, Qy, tx, ty, dqx, dqy, state.jacobian)
         rx, ry = self.residual
         if self._last_n == state.n - 1:
-            Qx, Qy = state.tension_moment_f
-            tx, ty = state.theta_f
-            fx, fy = self.terms.effort(Qx, Qy, tx, ty, dqx, dqy, J)
             K, Ts, decay = self.gain, self.sample_time, self._decay
             ppx, ppy = self._momentum
             rx = K * ((px - ppx) - Ts * fx) + decay * rx

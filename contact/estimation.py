@@ -45,7 +45,8 @@ class LowPassTrack:
         if gap is None or gap > self.bridge:
             self._restart(n, values)
         else:
-            self._bridge(gap, values)
+            if gap:
+                self._bridge(gap, values)
             self._advance(values)
             self.run = self.run + 1 if gap == 0 else 0
         self.last = n
@@ -74,11 +75,10 @@ class LowPassTrack:
 
     def _filter(self, x: list[float]) -> list[float]:
         a, b = self.a, self.b
-        for y in self._state:
-            for i, xi in enumerate(x):
-                y[i] = a * y[i] + b * xi
-            x = y
-        return list(x)
+        state = self._state
+        for k, y in enumerate(state):
+            x = state[k] = [a * yi + b * xi for yi, xi in zip(y, x)]
+        return x
 
 
 class SampleState:

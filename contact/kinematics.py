@@ -173,6 +173,29 @@ def bias_acceleration(s: float, tx: float, ty: float, dtx: float, dty: float) ->
     return _bias(s, tx, ty, dtx, dty, *helpers(tx * tx + ty * ty, ("c2", "s2", "c3", "s3")))
 
 
+def _jacobian_rates(s, tx, ty, dtx, dty, c2_, s2_, c3_, s3_) -> tuple[Vector3, Vector3]:
+    rho = tx * dtx + ty * dty
+    cross = s * (c2_ * (ty * dtx + tx * dty) + c3_ * tx * ty * rho)
+    along_x = (s * (c2_ * (2.0 * tx * dtx + rho) + c3_ * tx * tx * rho), cross, s * (s2_ * dtx + s3_ * tx * rho))
+    along_y = (cross, s * (c2_ * (2.0 * ty * dty + rho) + c3_ * ty * ty * rho), s * (s2_ * dty + s3_ * ty * rho))
+    return along_x, along_y
+
+
+_RATE_HELPERS = ("c2", "s2", "c3", "s3")
+
+
+def jacobian_rates(s: float, tx: float, ty: float, dtx: float, dty: float) -> tuple[Vector3, Vector3]:
+    """((∂J_θ/∂θx) θ̇, (∂J_θ/∂θy) θ̇): how the tip velocity J_θ θ̇ changes with each bend component.
+    Their θ̇-weighted sum is the bias acceleration h; m (J_θ θ̇)·each is ∂T/∂θ of T = ½ m |J_θ θ̇|²."""
+    return _jacobian_rates(s, tx, ty, dtx, dty, *helpers(tx * tx + ty * ty, _RATE_HELPERS))
+
+
+def jacobian_rates_array(s: float, tx: np.ndarray, ty: np.ndarray, dtx: np.ndarray,
+                         dty: np.ndarray) -> tuple[Vector3, Vector3]:
+    """`jacobian_rates` over arrays."""
+    return _jacobian_rates(s, tx, ty, dtx, dty, *helpers_array(tx * tx + ty * ty, _RATE_HELPERS))
+
+
 def jacobian_times(J: Jacobian, x: Number, y: Number) -> Vector3:
     """J·(x, y): e.g. the tip velocity for x, y = θ̇."""
     return J[0] * x + J[1] * y, J[2] * x + J[3] * y, J[4] * x + J[5] * y

@@ -10,7 +10,8 @@ import numpy as np
 from scipy.signal import lfilter
 
 from contact.detectors import DETECTORS, ObserverTerms, lost_wrench_residual, tip_weight
-from contact.kinematics import jacobian_array, jacobian_times, tendon_moment, theta_from_length_changes
+from contact.kinematics import (jacobian_array, jacobian_rates_array, jacobian_times, tendon_moment,
+                                theta_from_length_changes)
 from contact.presets import Preset
 
 Output = tuple[np.ndarray, np.ndarray | None]      # values (N,), direction (N, 3) or None
@@ -236,11 +237,11 @@ def momentum_observer(est: OfflineEstimate) -> Output:
     if k.size == 0:
         return np.full(est.size, np.nan), None
     j = est.tension_index[k]
-    terms = ObserverTerms(est.preset.model, jacobian_array)
+    terms = ObserverTerms(est.preset.model, jacobian_rates_array)
     J = tuple(c[k] for c in est.jacobian)
     dqx, dqy = est.dtheta_f[0][k], est.dtheta_f[1][k]
-    px, py = terms.momentum(J, dqx, dqy)
-    fx, fy = terms.effort(T.filtered[j, 0], T.filtered[j, 1], est.theta_f[0][k], est.theta_f[1][k], dqx, dqy, J)
+    px, py, fx, fy = terms.evaluate(T.filtered[j, 0], T.filtered[j, 1], est.theta_f[0][k], est.theta_f[1][k],
+                                    dqx, dqy, J)
     settings = est.preset.settings
     K, Ts = settings.mo_gain, settings.sample_time
     ux = K * ((px[1:] - px[:-1]) - Ts * fx[1:])

@@ -26,6 +26,8 @@ class DetectorBank:
         self.detectors = build_detectors(preset)
         self.logic = {name: EventLogic.for_detector(detector, preset) for name, detector in self.detectors.items()}
         self.state = self.estimator.state
+        self._pipeline = [(name, detector, self.logic[name], hasattr(detector, "direction"))
+                          for name, detector in self.detectors.items()]
         self._closed: list[WireEvent] = []
         self._onsets: list[tuple[str, float]] = []
         self._weight = tip_weight(self.model)
@@ -50,11 +52,10 @@ class DetectorBank:
         """One sample (length changes dL [m] and tensions [N]; None where the frame was not usable)."""
         t = t_ns * 1e-9
         state = self.estimator.update(t, lengths, tensions)
-        for name, detector in self.detectors.items():
+        for name, detector, logic, directed in self._pipeline:
             value = detector.update(state)
-            logic = self.logic[name]
             was_active = logic.active
-            event = logic.update(t, value, getattr(detector, "direction", None))
+            event = logic.update(t, value, detector.direction if directed else None)
             if logic.active and not was_active:
                 self._onsets.append((name, logic.onset))
             if event is not None:

@@ -96,9 +96,12 @@ def provenance(loaded: LoadedPlan, dut: dict[str, Any]) -> dict[str, Any]:
 
 
 def _scored_detectors(loaded: LoadedPlan, record) -> list[str]:
+    """Every detector a plan judges, the DUT says it runs (its thresholds), or that reported: a detector that
+    runs and never fires scores recall 0, it does not vanish from the record."""
     expected = {e.metric.split(".")[0] for e in loaded.plan.expect}
+    declared = set((getattr(record, "dut_info", None) or {}).get("thresholds", {}))
     detected = {d.detector for d in record.detections}
-    return [d for d in DETECTORS if d in expected | detected]
+    return [d for d in DETECTORS if d in expected | declared | detected]
 
 
 def compute_metrics(loaded: LoadedPlan, record) -> tuple[dict[str, float], list[dict]]:

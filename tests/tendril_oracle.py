@@ -121,7 +121,9 @@ def derive():
     # second derivative of the position along a path: a = J theta_dd + hvec (used for self-checks only)
     hvec = sp.Matrix([(sp.Matrix([x[k]]).jacobian(q) * qd)[0, 0] for k in range(3)]).jacobian(q) * qd
     f_bias = sp.lambdify((tx, ty, dtx, dty, s, xi), list(hvec), modules=mods, cse=True)
-    return {"f_dyn": f_dyn, "f_kin": f_kin, "f_bias": f_bias,
+    # the kinetic-energy gradient dT/dtheta of the unit mass (the momentum observer's beta term)
+    f_kinetic_gradient = sp.lambdify((tx, ty, dtx, dty, s, xi), [sp.diff(T, w) for w in q], modules=mods, cse=True)
+    return {"f_dyn": f_dyn, "f_kin": f_kin, "f_bias": f_bias, "f_kinetic_gradient": f_kinetic_gradient,
             "symbols": args, "M": M, "J": J, "x": x, "b": b, "T": T, "V": V}
 
 

@@ -1,5 +1,6 @@
 """Counters and checksums: the CRC-8 check value, the sender, and the receiver's classification of frames."""
 
+import dataclasses
 import random
 
 import pytest
@@ -52,7 +53,7 @@ def test_the_checksum_covers_data_id_and_payload_but_not_itself():
     frame = protect(layout, codec.encode([5.0, 6.0, 7.0, 3, 0]))
     expected = crc8_autosar(layout.data_id.to_bytes(2, "little") + frame[:7])
     assert frame[7] == expected == frame_checksum(layout, frame)
-    other_id = type(layout)(**{**layout.__dict__, "data_id": layout.data_id + 1})
+    other_id = dataclasses.replace(layout, data_id=layout.data_id + 1)
     assert frame_checksum(other_id, frame) != expected
 
 
@@ -105,3 +106,23 @@ def test_counter_only_frames_detect_loss_and_freezing():
     assert statuses == [FrameStatus.OK, FrameStatus.LOST, FrameStatus.FROZEN, FrameStatus.OK]
     checker.reset()
     assert checker.check(frames[0]).status is FrameStatus.OK
+
+
+def test_a_counter_that_is_not_four_bits_is_a_contract_error():
+    import cantools
+
+    from buscontract.contract import ContractError
+
+    dbc = '''VERSION ""
+BU_: A
+BO_ 512 Wide: 2 A
+ SG_ WideCounter : 0|5@1+ (1,0) [0|31] "" A
+ SG_ WideCrc : 8|8@1+ (1,0) [0|255] "" A
+BA_DEF_ SG_ "E2ERole" ENUM "None","Counter","Crc";
+BA_DEF_DEF_ "E2ERole" "None";
+BA_ "E2ERole" SG_ 512 WideCounter 1;
+BA_ "E2ERole" SG_ 512 WideCrc 2;
+'''
+    message = cantools.database.load_string(dbc, database_format="dbc").get_message_by_name("Wide")
+    with pytest.raises(ContractError, match="WideCounter: an E2E counter must be an unsigned 4-bit"):
+        e2e_layout(message)

@@ -162,6 +162,29 @@ def test_bias_acceleration_matches_the_sympy_hessian():
                            rtol=1e-10, atol=1e-12)
 
 
+def test_jacobian_rates_give_the_sympy_kinetic_gradient_and_sum_to_the_bias():
+    """m (J θ̇)·(∂J/∂θ_k θ̇) is ∂T/∂θ_k of T = ½ m |J θ̇|² (the oracle differentiates T itself), and
+    Σ_k θ̇_k (∂J/∂θ_k θ̇) is the bias acceleration h."""
+    from contact.detectors import ObserverTerms, lost_wrench_residual, tip_weight
+    from contact.presets import load_preset
+
+    model = load_preset("tendril", "tuned-moving").model
+    terms = ObserverTerms(model)
+    f_gradient = orc.derive()["f_kinetic_gradient"]
+    rng = np.random.default_rng(14)
+    thetas = np.vstack([random_thetas(100, 15), [[0.0, 0.0], [1e-9, 0.0], [0.4999, 0.0001]]])
+    for (tx, ty), (dtx, dty) in zip(thetas, rng.normal(0.0, 2.0, (len(thetas), 2))):
+        J = kin.jacobian(model.s, tx, ty)
+        expected = model.m_tip * np.array(f_gradient(tx, ty, dtx, dty, model.s, 1.0), dtype=float)
+        _, _, fx, fy = terms.evaluate(0.0, 0.0, tx, ty, dtx, dty, J)
+        static_x, static_y = lost_wrench_residual(model.K_b, tip_weight(model), 0.0, 0.0, tx, ty, J)
+        gradient = (fx - static_x + model.B * dtx, fy - static_y + model.B * dty)
+        assert np.allclose(gradient, expected, rtol=1e-9, atol=1e-14)
+        along_x, along_y = kin.jacobian_rates(S, tx, ty, dtx, dty)
+        bias = dtx * np.array(along_x) + dty * np.array(along_y)
+        assert np.allclose(bias, kin.bias_acceleration(S, tx, ty, dtx, dty), rtol=1e-12, atol=1e-15)
+
+
 def test_inertia_and_unobservable_direction():
     for tx, ty in random_thetas(100, 12):
         J = np.array(kin.jacobian(S, tx, ty)).reshape(3, 2)
@@ -177,6 +200,10 @@ def test_array_kinematics_equal_the_scalar_ones():
     thetas = random_thetas(500, 13)
     J = kin.jacobian_array(S, thetas[:, 0], thetas[:, 1])
     p = kin.tip_position_array(S, thetas[:, 0], thetas[:, 1])
+    rates = np.random.default_rng(16).normal(0.0, 2.0, thetas.shape)
+    along_x, along_y = kin.jacobian_rates_array(S, thetas[:, 0], thetas[:, 1], rates[:, 0], rates[:, 1])
     for k, (tx, ty) in enumerate(thetas):
         assert tuple(c[k] for c in J) == pytest.approx(kin.jacobian(S, tx, ty), rel=1e-15, abs=1e-18)
         assert tuple(c[k] for c in p) == pytest.approx(kin.tip_position(S, tx, ty), rel=1e-15, abs=1e-18)
+        scalar_x, scalar_y = kin.jacobian_rates(S, tx, ty, *rates[k])
+        assert tuple(c[k] for c in along_x + along_y) == pytest.approx(scalar_x + scalar_y, rel=1e-15, abs=1e-18)
