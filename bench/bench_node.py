@@ -1,7 +1,9 @@
 """The Tendril DUT node: µs per step of ContinuumNode (decode + E2E checks, estimation, five detectors, events,
 goal tracking, inverse statics, command, diagnostics, heartbeat), measured in place in a closed-loop run, and the
-closed loop's real-time factor with this node, and where the node's time goes (each stage's method timed in place;
-the timing wrappers themselves add ≈ 0.3 µs per call). Prints figures; asserts nothing."""
+closed loop's real-time factor with this node, where the node's time goes (each stage's method timed in place;
+the timing wrappers themselves add ≈ 0.3 µs per call), and the node alone, replaying the frames it received in
+that run from the run's own bus log with nothing else running between its steps. Prints figures; asserts
+nothing."""
 from __future__ import annotations
 
 import time
@@ -10,7 +12,8 @@ from pathlib import Path
 
 from harness import fmus
 from harness.plan.loader import load_plan
-from harness.runner import Run, RunOptions
+from harness.bus.recorder import read_log
+from harness.runner import Run, RunOptions, run_plan
 
 PLAN = Path(__file__).resolve().parents[1] / "test_plans" / "tendril" / "moving-taps.toml"
 
@@ -88,6 +91,49 @@ def stage_budget() -> tuple[dict[str, float], float]:
     return per_sample, per_sample.pop("whole step")
 
 
+class ReplayedBus:
+    """What the node's bus delivered at each SYNC, from a recorded log; what the node sends is dropped."""
+
+    def __init__(self, steps: list[list]):
+        self._steps = iter(steps)
+
+    def drain(self) -> list:
+        return next(self._steps, [])
+
+    def send(self, message, timeout=None) -> None:
+        pass
+
+
+def received_per_step(log_path: Path, sync_id: int, sent_ids: set[int]) -> list[list]:
+    """The main-bus frames of a log grouped by SYNC (frames before the first SYNC join the first step)."""
+    steps: list[list] = [[]]
+    for message in read_log(log_path):
+        if message.channel not in (None, 1, "1") or message.arbitration_id in sent_ids:
+            continue
+        if message.arbitration_id == sync_id and steps[-1] and any(m.arbitration_id == sync_id for m in steps[-1]):
+            steps.append([])
+        steps[-1].append(message)
+    return steps
+
+
+def node_alone(out_dir: Path) -> float:
+    """µs per sample of the node stepping through the run's recorded frames back to back."""
+    from buscontract.codec import codecs_for
+    from contact.continuum import ContinuumNode
+
+    loaded = load_plan(PLAN)
+    result = run_plan(loaded, RunOptions(out_dir=str(out_dir)))
+    codecs = codecs_for("tendril")
+    sent = {codecs[name].frame_id for name in ("MotorCommand", "TensionCommand", "Heartbeat", "ControllerMode",
+                                                "Version", "ContactEvent", "ContactEventValue", "ObstacleMapEntry")}
+    steps = received_per_step(Path(result.artifacts["can_log"]), codecs["Sync"].frame_id, sent)
+    node = ContinuumNode(ReplayedBus(steps), ReplayedBus([]), loaded.plan.dut.preset, loaded.plan.dut.config)
+    started = time.perf_counter()
+    for _ in range(len(steps)):
+        node.step(0)
+    return (time.perf_counter() - started) / len(steps) * 1e6
+
+
 def main() -> None:
     fmus.ensure_built()
     runs = sorted(timed_run() for _ in range(REPEATS))
@@ -103,6 +149,10 @@ def main() -> None:
     for label, _, _ in STAGES:
         print(f"    {label:55s} {stages[label]:6.1f} us")
     print(f"    {'whole step (with the wrappers)':55s} {whole:6.1f} us")
+    import tempfile
+    with tempfile.TemporaryDirectory() as out:
+        alone = node_alone(Path(out))
+    print(f"  the node alone, replaying the run's received frames back to back: {alone:.1f} us per sample")
 
 
 if __name__ == "__main__":

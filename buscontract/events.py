@@ -1,6 +1,7 @@
 """DUT reports on the wire: a contact event is two frames (ContactEvent: counter + event time in ns;
-ContactEventValue: the same counter, detector id, magnitude, direction) paired by their shared counter, and an
-obstacle-map entry is one frame. Encoders for the DUT, an assembler for the rig."""
+ContactEventValue: the same counter, detector id, magnitude, direction) paired by their shared counter; an
+obstacle-map entry is one frame; the sensor-frame status (what the DUT's E2E checks rejected) is one frame. Encoders
+for the DUT, an assembler for the rig."""
 from __future__ import annotations
 
 import math
@@ -12,6 +13,8 @@ from buscontract.e2e import COUNTER_MODULO
 EVENT_TIME = "ContactEvent"
 EVENT_VALUE = "ContactEventValue"
 MAP_ENTRY = "ObstacleMapEntry"
+FRAME_STATUS = "SensorFrameStatus"
+FRAME_COUNT_LIMIT = 65534            # the status counts saturate here (0xFFFF is the not-available value)
 
 
 def detector_ids(robot: str = "tendril") -> dict[str, int]:
@@ -35,6 +38,16 @@ class MapEntry:
     valid: bool
 
 
+@dataclass(frozen=True)
+class FrameStatusCounts:
+    """Sensor frames the DUT rejected since it started: missing (counter gaps), frozen, corrupted, wrong length."""
+
+    missing: int = 0
+    frozen: int = 0
+    corrupted: int = 0
+    wrong_length: int = 0
+
+
 class EventEncoder:
     """The DUT side: frames (id, payload) for contact events and obstacle-map entries."""
 
@@ -43,6 +56,7 @@ class EventEncoder:
         self._time: MessageCodec = codecs[EVENT_TIME]
         self._value: MessageCodec = codecs[EVENT_VALUE]
         self._map: MessageCodec = codecs[MAP_ENTRY]
+        self._status: MessageCodec = codecs[FRAME_STATUS]
         self._ids = detector_ids(robot)
         self._counter = 0
 
@@ -59,6 +73,10 @@ class EventEncoder:
     def map_entry(self, entry: MapEntry) -> tuple[int, bytes]:
         return self._map.frame_id, self._map.encode((entry.index, *entry.position, int(entry.valid)))
 
+    def frame_status(self, counts: FrameStatusCounts) -> tuple[int, bytes]:
+        raws = (counts.missing, counts.frozen, counts.corrupted, counts.wrong_length)
+        return self._status.frame_id, self._status.encode_raw(tuple(min(r, FRAME_COUNT_LIMIT) for r in raws))
+
 
 def _unit(direction: tuple[float, float, float]) -> tuple[float, float, float]:
     norm = math.sqrt(sum(c * c for c in direction))
@@ -71,11 +89,13 @@ class EventAssembler:
     def __init__(self, robot: str = "tendril"):
         codecs = codecs_for(robot)
         self._time, self._value, self._map = codecs[EVENT_TIME], codecs[EVENT_VALUE], codecs[MAP_ENTRY]
+        self._status = codecs[FRAME_STATUS]
         self._names = {raw: name for name, raw in detector_ids(robot).items()}
         self._times: dict[int, int] = {}
         self.unpaired = 0
         self.events: list[ContactEvent] = []
         self.map: dict[int, MapEntry] = {}
+        self.frame_status: FrameStatusCounts | None = None     # the DUT's latest report, if it sent one
 
     def feed(self, arbitration_id: int, data: bytes) -> None:
         if arbitration_id == self._time.frame_id:
@@ -98,3 +118,5 @@ class EventAssembler:
                 self.map[entry.index] = entry
             else:
                 self.map.pop(entry.index, None)
+        elif arbitration_id == self._status.frame_id:
+            self.frame_status = FrameStatusCounts(*(int(raw) for raw in self._status.decode_raw(data)))

@@ -12,9 +12,9 @@ from typing import Any
 import can
 
 from buscontract.codec import codecs_for
-from buscontract.contract import DIAG_SIGNALS, GOAL_MESSAGES
+from buscontract.contract import DIAG_SIGNALS, GOAL_MESSAGES, contract_version, load_database
 from buscontract.e2e import E2EChecker, E2ESender, FrameStatus
-from buscontract.events import ContactEvent, EventEncoder, MapEntry
+from buscontract.events import ContactEvent, EventEncoder, FrameStatusCounts, MapEntry
 from buscontract.dutprocess import run_dut_process
 from buscontract.sync import Heartbeat, SyncConvention, receive_all
 from contact.controller import GoalTracker, InverseStatics, ObstacleMap, SectionModel
@@ -54,6 +54,7 @@ class ContinuumNode:
         self._wire()
         self.sync: Any = None
         self.frames = Counter()            # (message, status) -> frames seen
+        self.rejected = Counter()          # status -> sensor frames rejected (missing: frames in the gaps)
         self._guard = GUARD_SAMPLES        # no events until the filters have settled
         self._lengths = self._tensions = None
         self._queued_events: deque[ContactEvent] = deque()
@@ -78,6 +79,7 @@ class ContinuumNode:
             self._diag_detectors, self._diag_order = self._diag_layout()
         self.mode_codec = codecs["ControllerMode"]
         self.version_codec = codecs["Version"]
+        self.contract = contract_version(load_database(self.robot))
         self.stopped = False
 
     # --- receiving -------------------------------------------------------------------------------------------
@@ -96,11 +98,13 @@ class ContinuumNode:
     def _sensor_frame(self, frame_id: int, data: bytes) -> None:
         name, checker = self.checkers[frame_id]
         check = checker.check(data)
-        self.frames[(name, check.status.value)] += 1
-        if not check.usable or check.status is FrameStatus.LOST:
+        status = check.status
+        self.frames[(name, status.value)] += 1
+        if status is not FrameStatus.OK:
             self._guard = GUARD_SAMPLES    # a gap or a bad frame: the next samples must not make events
-        if not check.usable:
-            return
+            self.rejected[status] += check.lost if status is FrameStatus.LOST else 1
+            if not check.usable:
+                return
         values = checker.codec.decode(data)
         if name == "TendonLengths":
             self._lengths = values[:3]
@@ -188,12 +192,19 @@ class ContinuumNode:
             mode = "safe_stop" if self.stopped else ("tap" if self.tracker.tap else self.tracker.goal.kind)
             self._send(self.mode_codec.frame_id, self.mode_codec.encode(
                 (MODE_IDS.get(mode, 0), int(self.actuation == "tension"), 0)))
+            self._send(*self.events.frame_status(self.frame_status()))
         if t_ns % 1_000_000_000 == 0:
-            self._send(self.version_codec.frame_id, self.version_codec.encode((1, 0, *VERSION, 0)))
+            self._send(self.version_codec.frame_id, self.version_codec.encode((*self.contract, *VERSION, 0)))
         if self.diag is not None:
             self._send_diag(t_ns)
         heartbeat = Heartbeat(self.sync.counter, ready=True, enabled=self.tracker.enabled, fault=self.stopped)
         self._send(self.sync_convention.heartbeat.frame_id, self.sync_convention.encode_heartbeat(heartbeat))
+
+    def frame_status(self) -> FrameStatusCounts:
+        """The sensor frames rejected so far, as the SensorFrameStatus report carries them."""
+        rejected = self.rejected
+        return FrameStatusCounts(rejected[FrameStatus.LOST], rejected[FrameStatus.FROZEN],
+                                 rejected[FrameStatus.CORRUPTED], rejected[FrameStatus.WRONG_LENGTH])
 
     def _send_diag(self, t_ns: int) -> None:
         """Every detector's output of this sample, as raw values (the time stays an exact integer of ns)."""

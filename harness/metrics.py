@@ -18,6 +18,7 @@ RUN_METRICS = {
     "bus.load_max": "1", "bus.load_mean": "1", "bus.frames_lost": "1", "bus.error_frames": "1",
     "bus.rejected_commands": "1",
     "safety.command_timeouts": "1",
+    "dut.frames_missing": "1", "dut.frames_frozen": "1", "dut.frames_corrupted": "1", "dut.frames_wrong_length": "1",
     "golden.max_deviation": "1",
 }
 

@@ -65,7 +65,7 @@ class RunRecord:
     detections: list
     map_entries: dict
     bus: dict[str, float]
-    safety: dict[str, float]
+    safety: dict[str, float]          # the rig's safety monitor and what the DUT reported of its own checks
     dut_info: dict[str, Any]
     timing: dict[str, float]
     artifacts: dict[str, str] = field(default_factory=dict)
@@ -287,7 +287,8 @@ class Run:
                          "traces": str(self.artifact_dir / "traces.parquet")}
         return RunRecord(self.plan.plan.name, error, self.plan.plan.duration, steps_done, traces,
                          self._detections(), dict(getattr(self, "events", EventAssembler(self.robot)).map),
-                         self._bus_stats(), self._safety(), self._dut_info(), timing, artifacts)
+                         self._bus_stats(), {**self._safety(), **self._dut_reports()}, self._dut_info(), timing,
+                         artifacts)
 
     def _detections(self):
         from harness.scoring import Detection
@@ -314,6 +315,15 @@ class Run:
             return {}
         return {"safety.command_timeouts": float(receiver.command_timeouts),
                 "bus.rejected_commands": float(sum(receiver.rejected.values()))}
+
+    def _dut_reports(self) -> dict[str, float]:
+        """The DUT's last SensorFrameStatus report on the bus (its own E2E verdicts), if it sent one."""
+        status = getattr(getattr(self, "events", None), "frame_status", None)
+        if status is None:
+            return {}
+        return {"dut.frames_missing": float(status.missing), "dut.frames_frozen": float(status.frozen),
+                "dut.frames_corrupted": float(status.corrupted),
+                "dut.frames_wrong_length": float(status.wrong_length)}
 
     def _dut_info(self) -> dict[str, Any]:
         dut = getattr(self, "dut", None)

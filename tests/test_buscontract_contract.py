@@ -21,8 +21,8 @@ def test_load_database_is_cached():
 
 
 def test_contract_version_matches_the_dbc_attribute():
-    assert contract_version(load_database("tendril")) == (1, 0)
-    assert contract_version(load_database("tendril", diag=True)) == (1, 0)
+    assert contract_version(load_database("tendril")) == (1, 1)
+    assert contract_version(load_database("tendril", diag=True)) == (1, 1)
 
 
 def test_signals_keep_the_file_order():

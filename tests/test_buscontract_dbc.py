@@ -57,7 +57,7 @@ EXPECTED_CLASS = {
     "GoalEnable": "goal", "GoalHold": "goal", "GoalMoveTo": "goal", "GoalCircumnutation": "goal",
     "GoalTrajectory": "goal", "GoalTap": "goal",
     "ContactEvent": "report", "ContactEventValue": "report", "ObstacleMapEntry": "report",
-    "ControllerMode": "report", "Heartbeat": "report", "Version": "report",
+    "ControllerMode": "report", "Heartbeat": "report", "SensorFrameStatus": "report", "Version": "report",
 }
 ONE_KHZ = {"Sync", "MotorCommand", "TensionCommand", "TendonLengths", "TendonTensions", "Heartbeat"}
 DETECTOR_IDS = ["lw", "lp", "lvn_raw", "lvn", "dim", "mo", "torque", "torque_rate"]

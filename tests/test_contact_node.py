@@ -1,5 +1,5 @@
-"""The Tendril DUT node through the rig: lost, frozen and corrupted sensor frames are counted and never become
-contact events; the node holds the commanded bend by inverse statics; it answers every SYNC and runs as its own
+"""The Tendril DUT node through the rig: lost, frozen and corrupted sensor frames are counted, reported on the bus
+and never become contact events; the node holds the commanded bend by inverse statics; it answers every SYNC and runs as its own
 process on the hub."""
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from harness.bus.recorder import read_log
 from harness.plan.loader import LoadedPlan, parse_plan
 from harness.runner import Run, RunOptions, run_plan
 
@@ -26,12 +27,12 @@ def plan(data: dict) -> LoadedPlan:
     return LoadedPlan(parse_plan(data, "inline.toml"), "inline.toml", "0" * 64, "")
 
 
-def test_bad_sensor_frames_are_counted_and_never_become_events():
+def test_bad_sensor_frames_are_counted_reported_and_never_become_events(tmp_path):
     faults = [{"message": "TendonLengths", "kind": "corrupt", "probability": 0.03, "bits": 3},
               {"message": "TendonLengths", "kind": "drop", "probability": 0.03, "burst": 2},
               {"message": "TendonLengths", "kind": "frozen", "start": 1.5, "end": 1.6},
               {"message": "TendonTensions", "kind": "corrupt", "probability": 0.03, "bits": 5}]
-    run = Run(plan({**QUIET_HOLD, "fault": faults}), RunOptions())
+    run = Run(plan({**QUIET_HOLD, "fault": faults}), RunOptions(out_dir=str(tmp_path)))
     record = run.execute()
     assert record.verdict_error is None
     frames = run.dut.frames
@@ -40,6 +41,31 @@ def test_bad_sensor_frames_are_counted_and_never_become_events():
     assert frames[("TendonLengths", "lost")] > 30
     assert record.detections == []
     assert run.dut.events_sent == 0
+    # Reported over the bus: SensorFrameStatus every 100 ms, the last one at 2.9 s of the 3 s run. Oracle: the
+    # frames on the wire (the run's log) whose CRC-8/AUTOSAR, computed by crccheck, does not match.
+    on_wire = sum(_bad_checksum(m) for m in read_log(tmp_path / "quiet-hold" / "can.blf"))
+    held, reported = run.dut.frame_status(), record.safety
+    assert on_wire - 2 <= held.corrupted <= on_wire                        # the last step's frames may be unread
+    assert 0 < held.corrupted - reported["dut.frames_corrupted"] <= 10     # the last 100 ms are not reported yet
+    dropped = sum(f.counts.get("dropped", 0) for f in run.bus_faults.all)
+    assert held.missing >= dropped and 0 < reported["dut.frames_missing"] <= held.missing
+    assert reported["dut.frames_frozen"] == held.frozen == frames[("TendonLengths", "frozen")]
+    assert reported["dut.frames_wrong_length"] == 0
+
+
+def _bad_checksum(message) -> bool:
+    from crccheck.crc import Crc8Autosar
+
+    from buscontract.codec import codecs_for
+    from buscontract.contract import dbc_attribute
+
+    codecs = codecs_for("tendril")
+    for name in ("TendonLengths", "TendonTensions"):
+        if message.arbitration_id == codecs[name].frame_id:
+            data_id = int(dbc_attribute(codecs[name].message, "E2EDataId"))
+            data = bytes(message.data)
+            return Crc8Autosar.calc(data_id.to_bytes(2, "little") + data[:7]) != data[7]
+    return False
 
 
 def test_the_same_corruption_would_look_like_contact_without_the_checks():
@@ -48,7 +74,6 @@ def test_the_same_corruption_would_look_like_contact_without_the_checks():
     run = Run(plan({**QUIET_HOLD, "fault": faults}), RunOptions())
     run.execute()
     from buscontract.codec import codecs_for
-    from harness.bus.recorder import read_log  # noqa: F401  (the log is not needed: the codec shows the jump)
     codec = codecs_for("tendril")["TendonLengths"]
     clean = codec.encode([0.0, 0.0, 0.0, 0, 0])
     damaged = bytearray(clean)
