@@ -1,7 +1,7 @@
 """The Tendril DUT node: µs per step of ContinuumNode (decode + E2E checks, estimation, five detectors, events,
 goal tracking, inverse statics, command, diagnostics, heartbeat), measured in place in a closed-loop run, and the
 closed loop's real-time factor with this node, where the node's time goes (each stage's method timed in place;
-the timing wrappers themselves add ≈ 0.3 µs per call), and the node alone, replaying the frames it received in
+the timing wrappers themselves add 10–16 µs to the whole step), and the node alone, replaying the frames it received in
 that run from the run's own bus log with nothing else running between its steps. Prints figures; asserts
 nothing."""
 from __future__ import annotations
@@ -125,7 +125,8 @@ def node_alone(out_dir: Path) -> float:
     result = run_plan(loaded, RunOptions(out_dir=str(out_dir)))
     codecs = codecs_for("tendril")
     sent = {codecs[name].frame_id for name in ("MotorCommand", "TensionCommand", "Heartbeat", "ControllerMode",
-                                                "Version", "ContactEvent", "ContactEventValue", "ObstacleMapEntry")}
+                                                "Version", "ContactEvent", "ContactEventValue", "ObstacleMapEntry",
+                                                "SensorFrameStatus")}
     steps = received_per_step(Path(result.artifacts["can_log"]), codecs["Sync"].frame_id, sent)
     node = ContinuumNode(ReplayedBus(steps), ReplayedBus([]), loaded.plan.dut.preset, loaded.plan.dut.config)
     started = time.perf_counter()

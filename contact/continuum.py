@@ -12,7 +12,7 @@ from typing import Any
 import can
 
 from buscontract.codec import codecs_for
-from buscontract.contract import DIAG_SIGNALS, GOAL_MESSAGES, contract_version, load_database
+from buscontract.contract import DIAG_SIGNALS, GOAL_MESSAGES
 from buscontract.e2e import E2EChecker, E2ESender, FrameStatus
 from buscontract.events import ContactEvent, EventEncoder, FrameStatusCounts, MapEntry
 from buscontract.dutprocess import run_dut_process
@@ -21,6 +21,7 @@ from contact.controller import GoalTracker, InverseStatics, ObstacleMap, Section
 from contact.sensing import DetectorBank
 
 VERSION = (0, 1, 0)
+CONTRACT_VERSION = (1, 1)           # the bus contract this node was written against (its Version frame says so)
 EVENT_SPACING_NS = 10_000_000       # the contract's minimum interval between contact events
 GUARD_SAMPLES = 12                  # after a bad or missing sensor frame, no event for this many samples
 MODE_IDS = {"idle": 0, "hold": 1, "move_to": 2, "circumnutation": 3, "trajectory": 4, "tap": 5, "safe_stop": 6}
@@ -79,7 +80,6 @@ class ContinuumNode:
             self._diag_detectors, self._diag_order = self._diag_layout()
         self.mode_codec = codecs["ControllerMode"]
         self.version_codec = codecs["Version"]
-        self.contract = contract_version(load_database(self.robot))
         self.stopped = False
 
     # --- receiving -------------------------------------------------------------------------------------------
@@ -194,7 +194,7 @@ class ContinuumNode:
                 (MODE_IDS.get(mode, 0), int(self.actuation == "tension"), 0)))
             self._send(*self.events.frame_status(self.frame_status()))
         if t_ns % 1_000_000_000 == 0:
-            self._send(self.version_codec.frame_id, self.version_codec.encode((*self.contract, *VERSION, 0)))
+            self._send(self.version_codec.frame_id, self.version_codec.encode((*CONTRACT_VERSION, *VERSION, 0)))
         if self.diag is not None:
             self._send_diag(t_ns)
         heartbeat = Heartbeat(self.sync.counter, ready=True, enabled=self.tracker.enabled, fault=self.stopped)

@@ -76,6 +76,7 @@ class LowPassTrack:
     def _filter(self, x: list[float]) -> list[float]:
         a, b = self.a, self.b
         state = self._state
+        # each stage gets a new list, so the `filtered` list handed out earlier never changes under its reader
         for k, y in enumerate(state):
             x = state[k] = [a * yi + b * xi for yi, xi in zip(y, x)]
         return x

@@ -108,15 +108,17 @@ def test_counter_only_frames_detect_loss_and_freezing():
     assert checker.check(frames[0]).status is FrameStatus.OK
 
 
-def test_a_counter_that_is_not_four_bits_is_a_contract_error():
+@pytest.mark.parametrize("counter", ["0|5@1+ (1,0) [0|31]", "0|4@1- (1,0) [-8|7]", "0|4@1+ (2,0) [0|30]",
+                                     "0|4@1+ (1,1) [1|16]"], ids=["5 bits", "signed", "scaled", "offset"])
+def test_a_counter_that_is_not_an_unsigned_4_bit_raw_is_a_contract_error(counter):
     import cantools
 
     from buscontract.contract import ContractError
 
-    dbc = '''VERSION ""
+    dbc = f'''VERSION ""
 BU_: A
 BO_ 512 Wide: 2 A
- SG_ WideCounter : 0|5@1+ (1,0) [0|31] "" A
+ SG_ WideCounter : {counter} "" A
  SG_ WideCrc : 8|8@1+ (1,0) [0|255] "" A
 BA_DEF_ SG_ "E2ERole" ENUM "None","Counter","Crc";
 BA_DEF_DEF_ "E2ERole" "None";

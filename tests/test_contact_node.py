@@ -68,6 +68,18 @@ def _bad_checksum(message) -> bool:
     return False
 
 
+def test_every_detector_the_node_runs_is_scored_and_a_silent_one_has_recall_zero():
+    """No expectation names any detector here: the result still scores all five the preset runs. The raw LVN at the
+    paper's 0.05 m/s never fires on a 0.4 N tap at 25 µm encoders (at most one count per sample), so recall 0."""
+    tap = {"t": 1.0, "duration": 0.02, "peak_force": 0.4, "direction": [1.0, 0.0, 0.0]}
+    result = run_plan(plan({**QUIET_HOLD, "impact": [tap]}), RunOptions())
+    values = {m.name: m.value for m in result.measurements}
+    assert values["truth.episodes"] == 1
+    assert {f"{d}.recall" for d in ("lw", "lvn_raw", "lvn", "dim", "mo")} <= set(values)
+    assert values["lvn_raw.recall"] == 0.0 and values["lvn_raw.detections"] == 0
+    assert values["dim.recall"] == values["lvn.recall"] == values["mo.recall"] == 1.0
+
+
 def test_the_same_corruption_would_look_like_contact_without_the_checks():
     """Control: the corrupted lengths themselves carry jumps far above the raw-LVN threshold."""
     faults = [{"message": "TendonLengths", "kind": "corrupt", "probability": 0.03, "bits": 3}]
@@ -139,3 +151,18 @@ def test_online_and_offline_agree_on_a_recorded_run():
         finite = ~np.isnan(values)
         assert finite.sum() > 2000, name
         assert np.max(np.abs(values[finite] - offline.values[name][finite])) <= 1e-12, name
+
+
+def test_the_version_frame_names_the_contract_the_node_was_written_against(tmp_path):
+    """The node's CONTRACT_VERSION is its own constant; this repository's DBC must be the contract it names."""
+    from buscontract.codec import codecs_for
+    from buscontract.contract import contract_version, load_database
+    from contact.continuum import CONTRACT_VERSION, VERSION
+
+    assert CONTRACT_VERSION == contract_version(load_database("tendril"))
+    run_plan(plan({**QUIET_HOLD, "plan": {**QUIET_HOLD["plan"], "duration": 1.1}}), RunOptions(out_dir=str(tmp_path)))
+    codec = codecs_for("tendril")["Version"]
+    frames = [m for m in read_log(tmp_path / "quiet-hold" / "can.blf") if m.arbitration_id == codec.frame_id]
+    assert len(frames) == 2                                        # at 0 s and 1 s
+    major, minor, *software, _build = codec.decode(bytes(frames[0].data))
+    assert (major, minor) == CONTRACT_VERSION and tuple(software) == VERSION

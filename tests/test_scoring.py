@@ -70,16 +70,3 @@ def test_force_and_direction_error_for_force_detectors():
     assert score.force_errors == pytest.approx([abs(0.25 - 0.3)])
     # projected onto the plane normal to n_c = z: (0, 1, 0) against (1, 0, 0): 90 degrees
     assert score.direction_errors == pytest.approx([math.pi / 2])
-
-
-def test_a_detector_the_dut_runs_is_scored_even_if_it_never_fires():
-    from types import SimpleNamespace
-
-    from harness.result import _scored_detectors
-
-    loaded = SimpleNamespace(plan=SimpleNamespace(expect=[SimpleNamespace(metric="mo.recall")]))
-    record = SimpleNamespace(dut_info={"thresholds": {"lvn_raw": 0.05, "dim": 0.1}},
-                             detections=[Detection(1.0, "lw", 0.2)])
-    scored = _scored_detectors(loaded, record)
-    assert set(scored) == {"lw", "lvn_raw", "dim", "mo"}
-    # "missed everything" in the table above: a silent detector's recall is 0, not absent

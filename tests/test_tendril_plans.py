@@ -49,17 +49,19 @@ def test_every_flap_strike_is_found_by_the_dim():
 
 
 def test_one_plate_stroke_is_one_contact_episode():
-    """The plate-tap plan's premise: each stroke touches the tip once (no bounce back onto the plate), at the time
-    the plan's comment gives, from lateral directions the stroke's normal names."""
+    """The plate-tap plan's premise: each stroke touches the tip once (no bounce back onto the plate) for 6-7 ms,
+    at the time the plan's comment gives, pushing along the stroke's normal, with the peaks the comment gives."""
     loaded = load_plan(PLANS / "static-plate-taps.toml")
     record = execute_plan(loaded, RunOptions())
     episodes = truth_episodes(record.traces, loaded.plan.plan.step, None)
     plates = loaded.plan.impact
     assert len(episodes) == len(plates) == 5
-    for episode, expected_onset in zip(episodes, [1.0 + 5 * i for i in range(5)]):
+    for episode, plate, expected_onset in zip(episodes, plates, [1.0 + 5 * i for i in range(5)]):
         assert abs(episode.onset - expected_onset) < 0.01
-        assert episode.duration < 0.02
-        assert 0.2 < episode.peak < 3.0
+        assert 0.005 <= episode.duration <= 0.008
+        assert 0.35 < episode.peak < 1.0
+        impulse = np.array(episode.impulse)
+        assert impulse @ np.array(plate.normal) > 0.999 * np.linalg.norm(impulse)
 
 
 def _recall_at_no_false_alarm(loaded, detector: str, taps: list[float]) -> float:
