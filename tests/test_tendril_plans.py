@@ -64,31 +64,38 @@ def test_one_plate_stroke_is_one_contact_episode():
         assert impulse @ np.array(plate.normal) > 0.999 * np.linalg.norm(impulse)
 
 
-def _recall_at_no_false_alarm(loaded, detector: str, taps: list[float]) -> float:
-    """Fraction of taps a detector finds at the lowest threshold that gives no false alarm in free motion (the
-    fair comparison between detectors: each at its own floor), from the run's recorded measurements, offline."""
+def _recalls_at_no_false_alarm(loaded, detectors: tuple[str, ...], taps: list[float]) -> dict[str, float]:
+    """Fraction of taps each detector finds at the lowest threshold that gives it no false alarm in free motion
+    (the fair comparison between detectors: each at its own floor), from one run's recorded measurements, offline."""
     from contact.offline import run_offline
     from contact.presets import load_preset
-    from harness.runner import execute_plan
 
     traces = execute_plan(loaded, RunOptions()).traces
     time = traces["time"]
     lengths = np.stack([traces[f"measured.dL_{i}"] for i in (1, 2, 3)], axis=1)
     tensions = np.stack([traces[f"measured.T_{i}"] for i in (1, 2, 3)], axis=1)
-    values = run_offline(load_preset("tendril", loaded.plan.dut.preset), time, lengths, tensions).values[detector]
+    outputs = run_offline(load_preset("tendril", loaded.plan.dut.preset), time, lengths, tensions).values
     free = time > 3.0
     for tap in taps:
         free &= ~((time >= tap - 0.01) & (time < tap + 0.6))
-    floor = np.nanmax(values[free])
-    peaks = [np.nanmax(values[(time >= tap) & (time < tap + 0.08)]) for tap in taps]
-    return float(np.mean([peak > 1.02 * floor for peak in peaks]))
+    recalls = {}
+    for detector in detectors:
+        values = outputs[detector]
+        floor = np.nanmax(values[free])
+        peaks = [np.nanmax(values[(time >= tap) & (time < tap + 0.08)]) for tap in taps]
+        recalls[detector] = float(np.mean([peak > 1.02 * floor for peak in peaks]))
+    return recalls
 
 
 def test_resolution_loss_hits_the_dim_harder_than_the_lvn():
     """Paper 1 found the LVN losing more at coarse encoders; this plant and these detectors show the opposite, and
-    MODELS.md §3 says why: the DIM's quantisation floor ∝ q_L/(w T_s²) crosses the taps at 100 µm."""
+    MODELS.md §3 says why: the DIM's quantisation floor ∝ q_L/(w T_s²) crosses the taps at 100 µm. The paper's own
+    LVN (eq. 6, raw) has nothing to lose in motion: one count per sample is its floor at either resolution."""
     fine, coarse = load_plan(PLANS / "moving-taps.toml"), load_plan(PLANS / "moving-taps-100um.toml")
     taps = [impact.t for impact in fine.plan.impact]
-    dim_loss = _recall_at_no_false_alarm(fine, "dim", taps) - _recall_at_no_false_alarm(coarse, "dim", taps)
-    lvn_loss = _recall_at_no_false_alarm(fine, "lvn", taps) - _recall_at_no_false_alarm(coarse, "lvn", taps)
-    assert dim_loss >= 0.8 and lvn_loss <= 0.2
+    detectors = ("dim", "lvn", "lvn_raw")
+    at_25um = _recalls_at_no_false_alarm(fine, detectors, taps)
+    at_100um = _recalls_at_no_false_alarm(coarse, detectors, taps)
+    assert at_25um["dim"] == 1.0 and at_100um["dim"] == 0.0
+    assert at_25um["lvn"] - at_100um["lvn"] <= 0.2 and at_100um["lvn"] >= 0.5
+    assert at_25um["lvn_raw"] == at_100um["lvn_raw"] == 0.0
