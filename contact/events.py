@@ -3,9 +3,10 @@ when it falls below `release`·threshold (or is NaN), and no new one opens withi
 within `spacing` of the last onset."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
-from contact.presets import Preset
+from contact.presets import Preset, Settings
 
 
 @dataclass(frozen=True)
@@ -74,3 +75,18 @@ class EventLogic:
         self._last_end = t
         impulse = None if self.impulse_duration is None else self._peak * self.impulse_duration
         return ContactEvent(self.detector, self.onset, t, self._peak, impulse, self._direction)
+
+
+def event_onsets(times: Sequence[float], values: Sequence[float], threshold: float, settings: Settings,
+                 detector: str = "") -> list[float]:
+    """Onset times [s] of the events the node's event logic makes of one detector's outputs at `threshold`, with the
+    preset's release, refractory and spacing: a threshold sweep over offline outputs without a rerun."""
+    logic = EventLogic(detector, threshold, settings.event_release, settings.event_refractory, None,
+                       settings.event_spacing)
+    onsets = []
+    for t, value in zip(times, values):
+        was_active = logic.active
+        logic.update(float(t), float(value))
+        if logic.active and not was_active:
+            onsets.append(logic.onset)
+    return onsets

@@ -99,3 +99,36 @@ def test_resolution_loss_hits_the_dim_harder_than_the_lvn():
     assert at_25um["dim"] == 1.0 and at_100um["dim"] == 0.0
     assert at_25um["lvn"] - at_100um["lvn"] <= 0.2 and at_100um["lvn"] >= 0.5
     assert at_25um["lvn_raw"] == at_100um["lvn_raw"] == 0.0
+
+
+def test_a_dim_roc_from_the_moving_run_log_without_a_rerun(tmp_path):
+    """Threshold sweep of the DIM over the moving-taps run's own CAN log (contact.recorded + contact.offline + the
+    node's event logic), scored against the run's truth: the plan's threshold (0.25 N) is a point of the curve with
+    recall 1 and no false alarm; below the free-motion floor (max 0.195 N) false alarms appear and grow as the
+    threshold falls, far above it taps are lost. Deep below the floor recall drops again: the detector is already in
+    an event, or in the refractory time after one, when a tap arrives — false alarms mask taps."""
+    from contact.events import event_onsets
+    from contact.offline import run_offline
+    from contact.presets import load_preset
+    from contact.recorded import read_can_log
+    from harness.scoring import Detection, score_detector
+
+    loaded = load_plan(PLANS / "moving-taps.toml")
+    record = Run(loaded, RunOptions(out_dir=str(tmp_path))).execute()
+    episodes = truth_episodes(record.traces, loaded.plan.plan.step, 0.931)
+    preset = load_preset("tendril", loaded.plan.dut.preset)
+    samples = read_can_log(tmp_path / loaded.plan.plan.name / "can.blf")
+    dim = run_offline(preset, samples.times, samples.lengths, samples.tensions, ["dim"]).values["dim"]
+    curve = []
+    for threshold in (0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5):
+        onsets = event_onsets(samples.times, dim, threshold, preset.settings, "dim")
+        score, _ = score_detector("dim", episodes, [Detection(t, "dim") for t in onsets], record.duration,
+                                  loaded.plan.plan.window)
+        metrics = score.metrics()
+        curve.append((threshold, metrics["dim.recall"], metrics["dim.false_alarms"]))
+    recalls, false_alarms = [c[1] for c in curve], [c[2] for c in curve]
+    assert false_alarms == sorted(false_alarms, reverse=True) and false_alarms[0] > 10 * false_alarms[2] > 0
+    above_floor = recalls[2:]                                    # from 0.2 N up
+    assert above_floor == sorted(above_floor, reverse=True) and recalls[-1] < 1.0
+    assert dict((t, (r, f)) for t, r, f in curve)[0.25] == (1.0, 0.0)
+    assert recalls[0] < recalls[1] == 1.0                         # masking by false alarms at 0.1 N
