@@ -66,6 +66,7 @@ class ContinuumNode:
         codecs = codecs_for(self.robot)
         self.codecs = codecs
         self.sync_convention = SyncConvention.for_robot(self.robot)
+        self._heartbeats: dict[tuple[int, bool, bool], bytes] = {}
         self.checkers = {codecs[name].frame_id: (name, E2EChecker(codecs[name]))
                          for name in ("TendonLengths", "TendonTensions", "MotorPositions")}
         goals = GOAL_MESSAGES[self.robot]
@@ -197,8 +198,17 @@ class ContinuumNode:
             self._send(self.version_codec.frame_id, self.version_codec.encode((*CONTRACT_VERSION, *VERSION, 0)))
         if self.diag is not None:
             self._send_diag(t_ns)
-        heartbeat = Heartbeat(self.sync.counter, ready=True, enabled=self.tracker.enabled, fault=self.stopped)
-        self._send(self.sync_convention.heartbeat.frame_id, self.sync_convention.encode_heartbeat(heartbeat))
+        self._send(self.sync_convention.heartbeat.frame_id,
+                   self._heartbeat(self.sync.counter, self.tracker.enabled, self.stopped))
+
+    def _heartbeat(self, counter: int, enabled: bool, fault: bool) -> bytes:
+        """The heartbeat payload; there are only 64 different ones, so each is encoded once."""
+        key = (counter, enabled, fault)
+        payload = self._heartbeats.get(key)
+        if payload is None:
+            heartbeat = Heartbeat(counter, ready=True, enabled=enabled, fault=fault)
+            payload = self._heartbeats[key] = self.sync_convention.encode_heartbeat(heartbeat)
+        return payload
 
     def frame_status(self) -> FrameStatusCounts:
         """The sensor frames rejected so far, as the SensorFrameStatus report carries them."""

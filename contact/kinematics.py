@@ -97,6 +97,14 @@ def _jacobian_helpers(T2: float) -> tuple[float, float, float]:
     return _c1_closed(*args), _c2_closed(*args), _s2_closed(*args)
 
 
+def _rate_helpers(T2: float) -> tuple[float, float, float, float]:
+    """(c2, s2, c3, s3), unrolled for the per-sample path."""
+    if T2 < _SERIES_LIMIT_SQUARED:
+        return _poly(_C2, T2), _poly(_S2, T2), _poly(_C3, T2), _poly(_S3, T2)
+    args = _trig(T2)
+    return _c2_closed(*args), _s2_closed(*args), _c3_closed(*args), _s3_closed(*args)
+
+
 def c1(T2: float) -> float:
     """(1 − cos T)/T²."""
     return helpers(T2, ("c1",))[0]
@@ -187,7 +195,7 @@ _RATE_HELPERS = ("c2", "s2", "c3", "s3")
 def jacobian_rates(s: float, tx: float, ty: float, dtx: float, dty: float) -> tuple[Vector3, Vector3]:
     """((∂J_θ/∂θx) θ̇, (∂J_θ/∂θy) θ̇): how the tip velocity J_θ θ̇ changes with each bend component.
     Their θ̇-weighted sum is the bias acceleration h; m (J_θ θ̇)·each is ∂T/∂θ of T = ½ m |J_θ θ̇|²."""
-    return _jacobian_rates(s, tx, ty, dtx, dty, *helpers(tx * tx + ty * ty, _RATE_HELPERS))
+    return _jacobian_rates(s, tx, ty, dtx, dty, *_rate_helpers(tx * tx + ty * ty))
 
 
 def jacobian_rates_array(s: float, tx: np.ndarray, ty: np.ndarray, dtx: np.ndarray,
