@@ -42,6 +42,11 @@ def ns_to_unix(ns: int) -> float:
     return (ns + EPOCH_UNIX_NS) / NS_PER_SECOND
 
 
+def unix_to_ns(timestamp: float) -> int:
+    """Virtual time of a python-can timestamp, rounded to the microsecond (what a float at ~1e9 s resolves)."""
+    return round(timestamp * 1e6) * 1000 - EPOCH_UNIX_NS
+
+
 @dataclass(frozen=True)
 class Sync:
     counter: int

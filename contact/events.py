@@ -78,15 +78,22 @@ class EventLogic:
 
 
 def event_onsets(times: Sequence[float], values: Sequence[float], threshold: float, settings: Settings,
-                 detector: str = "") -> list[float]:
+                 detector: str = "", guarded: Sequence[bool] | None = None) -> list[float]:
     """Onset times [s] of the events the node's event logic makes of one detector's outputs at `threshold`, with the
-    preset's release, refractory and spacing: a threshold sweep over offline outputs without a rerun."""
+    preset's release, refractory and spacing: a threshold sweep over offline outputs without a rerun.
+
+    Without `guarded` every event counts, even one still open at the end (the detector's view). With it (per
+    sample, e.g. contact.recorded's), only the events the node reports: one that closes on a guarded sample is
+    withheld, and one still open when the run ends is never sent."""
     logic = EventLogic(detector, threshold, settings.event_release, settings.event_refractory, None,
                        settings.event_spacing)
     onsets = []
-    for t, value in zip(times, values):
+    for k, (t, value) in enumerate(zip(times, values)):
         was_active = logic.active
-        logic.update(float(t), float(value))
-        if logic.active and not was_active:
-            onsets.append(logic.onset)
+        event = logic.update(float(t), float(value))
+        if guarded is None:
+            if logic.active and not was_active:
+                onsets.append(logic.onset)
+        elif event is not None and not guarded[k]:
+            onsets.append(event.onset)
     return onsets

@@ -1,6 +1,6 @@
-"""contact.recorded + contact.offline over a run's own CAN log: the log gives back what the node received (frames
-that failed their check as NaN), and the offline detectors with the node's event logic reproduce the node's
-detections from the log alone."""
+"""contact.recorded + contact.offline over a run's own CAN log: the log gives back the samples the node used (NaN
+where it skipped one) and which of them its guard withheld, and the offline detectors with the node's event logic
+reproduce the node's reported detections from the log alone — with lost, frozen, corrupted and late frames."""
 from __future__ import annotations
 
 import numpy as np
@@ -22,39 +22,70 @@ HOLD = {
 }
 
 
+FAULTS = [{"message": "TendonLengths", "kind": "corrupt", "probability": 0.002, "bits": 3},
+          {"message": "TendonLengths", "kind": "drop", "probability": 0.001},
+          {"message": "TendonTensions", "kind": "frozen", "start": 3.0, "end": 3.05},
+          {"message": "TendonLengths", "kind": "delay", "delay": 0.0007, "start": 4.0, "end": 4.02},
+          {"message": "MotorPositions", "kind": "corrupt", "probability": 0.02, "bits": 1}]
+
+
 def run(data: dict, out_dir):
+    """Run an inline plan with its CAN log in out_dir; note what the node fed its detectors at every step."""
     loaded = LoadedPlan(parse_plan(data, "inline.toml"), "inline.toml", "0" * 64, "")
     runner = Run(loaded, RunOptions(out_dir=str(out_dir)))
-    return runner, runner.execute(), out_dir / data["plan"]["name"] / "can.blf"
+    fed: list = []
+    build = runner._build
+
+    def build_and_watch() -> None:
+        build()
+        bank = runner.dut.bank
+        update = bank.update
+
+        def watched(t_ns, lengths, tensions):
+            fed.append((t_ns, lengths, tensions))
+            update(t_ns, lengths, tensions)
+
+        bank.update = watched
+        bank.skip = lambda t_ns: watched(t_ns, None, None)
+
+    runner._build = build_and_watch
+    record = runner.execute()
+    return runner, record, out_dir / data["plan"]["name"] / "can.blf", fed
 
 
-def test_the_log_gives_back_what_the_node_received(tmp_path):
-    faults = [{"message": "TendonLengths", "kind": "corrupt", "probability": 0.02, "bits": 3},
-              {"message": "TendonTensions", "kind": "frozen", "start": 3.0, "end": 3.05}]
-    runner, record, log = run({**HOLD, "fault": faults}, tmp_path)
+def test_the_log_gives_back_the_samples_the_node_used(tmp_path):
+    runner, record, log, fed = run({**HOLD, "fault": FAULTS}, tmp_path)
     samples = read_can_log(log)
-    assert len(samples.times) == record.step_count
-    assert np.allclose(samples.times, record.traces["time"][:record.step_count], rtol=0, atol=1e-12)
-    measured = np.stack([record.traces[f"measured.dL_{i}"] for i in (1, 2, 3)], axis=1)[:record.step_count]
-    read = ~np.isnan(samples.lengths[:, 0])
-    assert np.max(np.abs(samples.lengths[read] - measured[read])) < 1e-12      # 25 µm counts on a 1 µm raw scale
+    assert len(samples.times) == len(fed) == record.step_count
+    assert np.allclose(samples.times, [t_ns * 1e-9 for t_ns, _, _ in fed], rtol=0, atol=0)
+    skipped = np.array([lengths is None for _, lengths, _ in fed])
+    assert np.array_equal(np.isnan(samples.lengths[:, 0]), skipped)
+    assert np.array_equal(np.isnan(samples.tensions[:, 0]), skipped)
+    used = [(lengths, tensions) for _, lengths, tensions in fed if lengths is not None]
+    assert np.array_equal(samples.lengths[~skipped], np.array([u[0] for u in used]))
+    assert np.array_equal(samples.tensions[~skipped], np.array([u[1] for u in used]))
     frames = runner.dut.frames
-    assert samples.rejected["TendonLengths"] == frames[("TendonLengths", "corrupted")] > 50
+    assert samples.rejected["TendonLengths"] == frames[("TendonLengths", "corrupted")] > 5
     assert samples.rejected["TendonTensions"] == frames[("TendonTensions", "frozen")] >= 45
-    assert np.count_nonzero(~read) == samples.rejected["TendonLengths"]
+    assert samples.rejected["MotorPositions"] == frames[("MotorPositions", "corrupted")] > 0
+    assert 0.02 < samples.guarded.mean() < 0.5 and samples.guarded[:12].all()
 
 
-def test_offline_detectors_over_the_log_reproduce_the_node_detections(tmp_path):
-    _, record, log = run(HOLD, tmp_path)
+def test_offline_over_the_log_reproduces_the_node_detections_with_bad_frames(tmp_path):
+    _, record, log, _ = run({**HOLD, "fault": FAULTS}, tmp_path)
     preset = load_preset("tendril", "tuned-static")
     samples = read_can_log(log)
     outputs = run_offline(preset, samples.times, samples.lengths, samples.tensions)
     for detector, threshold in preset.thresholds.items():
         online = [d.t for d in record.detections if d.detector == detector]
-        offline = event_onsets(samples.times, outputs.values[detector], threshold, preset.settings, detector)
+        offline = event_onsets(samples.times, outputs.values[detector], threshold, preset.settings, detector,
+                               samples.guarded)
         assert len(offline) == len(online), detector
         assert np.allclose(offline, online, rtol=0, atol=1e-9), detector
-    assert len([d for d in record.detections if d.detector == "dim"]) == 2
+    # the guard matters here: a bad frame just before the second tap withholds the DIM's event for it
+    reported = [d.t for d in record.detections if d.detector == "dim"]
+    unguarded = event_onsets(samples.times, outputs.values["dim"], preset.threshold("dim"), preset.settings)
+    assert len(reported) == 1 and len(unguarded) == 2 and abs(unguarded[0] - reported[0]) < 1e-9
 
 
 def test_a_file_that_is_not_a_can_log_is_a_clear_error(tmp_path):

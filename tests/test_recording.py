@@ -14,7 +14,8 @@ from harness.bus.mapping import load_mapping
 from harness.bus.network import LockstepNetwork
 from harness.bus.plant_nodes import SensorPublisher
 from harness.bus.recorder import Recorder, RecordingError, ReplayNode, read_log
-from harness.bus.vtime import EPOCH_UNIX_NS, virtual_ns_of
+from buscontract.sync import EPOCH_UNIX_NS
+from harness.bus.vtime import virtual_ns_of
 
 MS = 1_000_000
 CHANNELS = ["dL_1", "dL_2", "dL_3", "T_1", "T_2", "T_3", "u_1", "u_2", "u_3"]

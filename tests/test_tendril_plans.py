@@ -104,8 +104,8 @@ def test_resolution_loss_hits_the_dim_harder_than_the_lvn():
 def test_a_dim_roc_from_the_moving_run_log_without_a_rerun(tmp_path):
     """Threshold sweep of the DIM over the moving-taps run's own CAN log (contact.recorded + contact.offline + the
     node's event logic), scored against the run's truth: the plan's threshold (0.25 N) is a point of the curve with
-    recall 1 and no false alarm; below the free-motion floor (max 0.195 N) false alarms appear and grow as the
-    threshold falls, far above it taps are lost. Deep below the floor recall drops again: the detector is already in
+    recall 1 and no false alarm; below the free-motion floor (0.195 N away from the taps, 0.214 N over the whole run
+    with the start-up) false alarms appear and grow as the threshold falls, far above it taps are lost. Deep below the floor recall drops again: the detector is already in
     an event, or in the refractory time after one, when a tap arrives — false alarms mask taps."""
     from contact.events import event_onsets
     from contact.offline import run_offline
@@ -121,7 +121,7 @@ def test_a_dim_roc_from_the_moving_run_log_without_a_rerun(tmp_path):
     dim = run_offline(preset, samples.times, samples.lengths, samples.tensions, ["dim"]).values["dim"]
     curve = []
     for threshold in (0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5):
-        onsets = event_onsets(samples.times, dim, threshold, preset.settings, "dim")
+        onsets = event_onsets(samples.times, dim, threshold, preset.settings, "dim", samples.guarded)
         score, _ = score_detector("dim", episodes, [Detection(t, "dim") for t in onsets], record.duration,
                                   loaded.plan.plan.window)
         metrics = score.metrics()

@@ -2,12 +2,8 @@
 2000-01-01 (the contract's epoch, buscontract.sync) and back, to the microsecond a float at ~1e9 s resolves."""
 from __future__ import annotations
 
-from buscontract.sync import EPOCH_UNIX_NS, NS_PER_SECOND, ns_to_unix
+from buscontract.sync import NS_PER_SECOND, ns_to_unix, unix_to_ns
 
 NS_PER_S = NS_PER_SECOND
 timestamp_of = ns_to_unix
-
-
-def virtual_ns_of(timestamp: float) -> int:
-    """Virtual time of a python-can timestamp, rounded to the microsecond."""
-    return round(timestamp * 1e6) * 1000 - EPOCH_UNIX_NS
+virtual_ns_of = unix_to_ns
