@@ -99,9 +99,6 @@ class DetectorBank:
     def outputs(self) -> dict[str, float]:
         return {name: detector.value for name, detector in self.detectors.items()}
 
-    def above(self) -> dict[str, bool]:
-        return {name: detector.above for name, detector in self.detectors.items()}
-
     def dim_direction(self) -> tuple[float, float, float]:
         detector = self.detectors.get("dim")
         return detector.direction if detector is not None else NAN3
