@@ -55,7 +55,7 @@ class ContinuumNode:
         self._wire()
         self.sync: Any = None
         self.frames = Counter()            # (message, status) -> frames seen
-        self.rejected = Counter()          # status -> sensor frames rejected (missing: frames in the gaps)
+        self.missing_frames = 0            # sensor frames in the counter gaps (`frames` counts only arrivals)
         self._guard = GUARD_SAMPLES        # no events until the filters have settled
         self._lengths = self._tensions = None
         self._queued_events: deque[ContactEvent] = deque()
@@ -103,7 +103,7 @@ class ContinuumNode:
         self.frames[(name, status.value)] += 1
         if status is not FrameStatus.OK:
             self._guard = GUARD_SAMPLES    # a gap or a bad frame: the next samples must not make events
-            self.rejected[status] += check.lost if status is FrameStatus.LOST else 1
+            self.missing_frames += check.lost
             if not check.usable:
                 return
         values = checker.codec.decode(data)
@@ -212,9 +212,11 @@ class ContinuumNode:
 
     def frame_status(self) -> FrameStatusCounts:
         """The sensor frames rejected so far, as the SensorFrameStatus report carries them."""
-        rejected = self.rejected
-        return FrameStatusCounts(rejected[FrameStatus.LOST], rejected[FrameStatus.FROZEN],
-                                 rejected[FrameStatus.CORRUPTED], rejected[FrameStatus.WRONG_LENGTH])
+        seen = Counter()
+        for (_, status), count in self.frames.items():
+            seen[status] += count
+        return FrameStatusCounts(self.missing_frames, seen[FrameStatus.FROZEN.value],
+                                 seen[FrameStatus.CORRUPTED.value], seen[FrameStatus.WRONG_LENGTH.value])
 
     def _send_diag(self, t_ns: int) -> None:
         """Every detector's output of this sample, as raw values (the time stays an exact integer of ns)."""
