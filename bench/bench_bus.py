@@ -10,7 +10,7 @@ import can
 
 from buscontract.codec import codecs_for
 from buscontract.e2e import E2ESender
-from harness.bus.mapping import load_mapping
+from harness.robot import find_robot
 from harness.bus.network import LockstepNetwork
 from harness.bus.plant_nodes import ActuatorReceiver, SensorPublisher
 
@@ -42,7 +42,7 @@ def tendril_traffic(exact: bool, steps: int = 10_000) -> tuple[float, float, flo
     """Plant publisher + actuator receiver + a DUT-side command sender and heartbeat, 1 ms steps."""
     network = LockstepNetwork(exact_stuffing=exact)
     plant, dut = network.attach("plant"), network.attach("dut")
-    mapping = load_mapping("tendril")
+    mapping = find_robot("tendril").signal_mapping()
     channels = ["dL_1", "dL_2", "dL_3", "T_1", "T_2", "T_3", "u_1", "u_2", "u_3"]
     values = [0.0, 0.0, 0.0, 5.0, 5.0, 5.0, 0.0, 0.0, 0.0]
     inputs, outputs = [0.0] * 6, [0.0] * 6

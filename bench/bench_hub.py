@@ -1,7 +1,8 @@
 """Throughput of the cross-process hub (`python -m harness.hub` in its own process): stock python-can socketcand
-clients in two other processes (one way and both ways), the hub alone between two raw-socket clients that speak
-the protocol, the stock client's own ceilings without a hub, and the SLCAN endpoint with python-can's `slcan`
-client. Prints frames/s, frames lost and the hub's CPU time per frame; asserts nothing."""
+clients in two other processes (one way and both ways), the rig's `righub` plugin with 64-byte CAN FD frames (BRS)
+and with classic frames, the hub alone between two raw-socket clients that speak the protocol, the stock client's
+own ceilings without a hub, and the SLCAN endpoint with python-can's `slcan` client. Prints frames/s, frames lost,
+the hub's CPU time per frame and, for FD, the ratio to what a real bus carries; asserts nothing."""
 from __future__ import annotations
 
 import json
@@ -15,6 +16,7 @@ import time
 
 PY = sys.executable
 N_STOCK = 50_000
+N_PLUGIN = 50_000
 N_RAW = 300_000
 N_SLCAN = 5_000
 TICK = os.sysconf("SC_CLK_TCK")
@@ -57,6 +59,43 @@ for seq in range(n):
 t1 = time.time()
 t.join(130)
 say(sent=n, send_start=t0, send_end=t1, received=got["n"], last=got["last"], order=got["order"])
+bus.shutdown()
+"""
+
+# The righub plugin: like STOCK_PEER on channel diag with fd=True; KIND fd = 64-byte FD frames with BRS, else classic.
+PLUGIN_PEER = PRELUDE + r"""
+import threading
+port, tx, rx = int(sys.argv[1]), int(sys.argv[2], 16), int(sys.argv[3], 16)
+n, expect, kind = int(sys.argv[4]), int(sys.argv[5]), sys.argv[6]
+bus = can.Bus(interface="righub", channel="diag", host="127.0.0.1", port=port, fd=True)
+tail = bytes(range(60))
+def fd_frame(seq):
+    return can.Message(arbitration_id=tx, is_extended_id=False, is_fd=True, bitrate_switch=True,
+                       data=struct.pack(">I", seq) + tail)
+make = fd_frame if kind == "fd" else (lambda seq: frame(seq, tx))
+got = {"n": 0, "last": None, "order": True, "fd": True}
+def receive():
+    deadline = time.monotonic() + 120
+    while got["n"] < expect and time.monotonic() < deadline:
+        m = bus.recv(1.0)
+        if m is None or m.arbitration_id != rx:
+            continue
+        if struct.unpack(">I", m.data[:4])[0] != got["n"]:
+            got["order"] = False
+        got["fd"] &= m.is_fd == (kind == "fd") and (kind != "fd" or (m.bitrate_switch and len(m.data) == 64))
+        got["n"] += 1
+        got["last"] = time.time()
+say(ready=True)
+sys.stdin.readline()
+t = threading.Thread(target=receive)
+t.start()
+frames = [make(seq) for seq in range(n)]
+t0 = time.time()
+for message in frames:
+    bus.send(message)
+t1 = time.time()
+t.join(130)
+say(sent=n, send_start=t0, send_end=t1, received=got["n"], last=got["last"], order=got["order"] and got["fd"])
 bus.shutdown()
 """
 
@@ -211,6 +250,45 @@ def stock_pair(hub: HubProcess, both: bool) -> None:
         b.close()
 
 
+def bus_limit(bitrate: int, data_bitrate: int) -> float:
+    """Frames/s a real bus carries back to back: the bench's 64-byte FD frame (BRS), exact stuffing, + intermission."""
+    import can
+
+    from harness.bus.timing import FrameTiming
+
+    timing = FrameTiming(bitrate, data_bitrate)
+    message = can.Message(arbitration_id=0x100, is_extended_id=False, is_fd=True, bitrate_switch=True,
+                          data=bytes(4) + bytes(range(60)))
+    return 1e9 / (timing.duration_ns(message) + 3 * 1e9 / bitrate)
+
+
+def plugin_pair(hub: HubProcess, kind: str) -> None:
+    n = N_PLUGIN
+    a = Child("-c", PLUGIN_PEER, str(hub.port), "100", "101", str(n), "0", kind)
+    b = Child("-c", PLUGIN_PEER, str(hub.port), "101", "100", "0", str(n), kind)
+    try:
+        a.json(), b.json()
+        cpu0 = hub.cpu()
+        b.go()
+        a.go()
+        ra, rb = a.json(), b.json()
+        cpu = hub.cpu() - cpu0
+        seconds = (rb["last"] or ra["send_end"]) - ra["send_start"]
+        rate = rb["received"] / seconds
+        if kind == "fd":
+            limits = ", ".join(f"{rate / bus_limit(nominal, data):.1f}x a {nominal // 10**6} M/{data // 10**6} M bus"
+                               for nominal, data in ((1_000_000, 2_000_000), (1_000_000, 5_000_000)))
+            name = "righub -> righub, 64-byte FD frames with BRS (end to end)"
+        else:
+            limits, name = "", "righub -> righub, 8-byte classic frames (end to end)"
+        report(name, rb["received"], seconds, n - rb["received"], cpu,
+               ("" if rb["order"] else "  ORDER OR FLAGS BROKEN") + (f"  [{limits}]" if limits else ""))
+        report("  of which the righub sender alone", n, ra["send_end"] - ra["send_start"], 0)
+    finally:
+        a.close()
+        b.close()
+
+
 def raw_pair(hub: HubProcess) -> None:
     n = N_RAW
     rx = Child("-c", RAW_PEER, str(hub.port), "rx", str(n))
@@ -306,6 +384,8 @@ def main() -> None:
     try:
         stock_pair(hub, both=False)
         stock_pair(hub, both=True)
+        plugin_pair(hub, "fd")
+        plugin_pair(hub, "classic")
         raw_pair(hub)
         stock_ceilings()
         slcan_runs(hub)

@@ -13,7 +13,7 @@ from pathlib import Path
 from harness import fmus
 from harness.plan.loader import load_plan
 from harness.bus.recorder import read_log
-from harness.runner import Run, RunOptions, run_plan
+from harness.runner import Run, RunOptions, WhenBuilt, run_plan
 
 PLAN = Path(__file__).resolve().parents[1] / "test_plans" / "tendril" / "moving-taps.toml"
 
@@ -25,10 +25,8 @@ def timed_run() -> tuple[float, float, float]:
     """One closed-loop run: (node s per sample, loop s per step, simulated s per wall s)."""
     run = Run(load_plan(PLAN), RunOptions())
     spent = [0.0]
-    original_build = run._build
 
-    def build_and_time() -> None:
-        original_build()
+    def build_and_time(run: Run) -> None:
         step = run.dut.step
 
         def timed(now_ns: int) -> None:
@@ -38,7 +36,7 @@ def timed_run() -> tuple[float, float, float]:
 
         run.dut.step = timed
 
-    run._build = build_and_time
+    run.observers = (WhenBuilt(build_and_time),)
     started = time.perf_counter()
     record = run.execute()
     wall = time.perf_counter() - started
@@ -61,7 +59,6 @@ def stage_budget() -> tuple[dict[str, float], float]:
     """µs per sample of each stage of one closed-loop run, and the whole step."""
     run = Run(load_plan(PLAN), RunOptions())
     spent: dict[str, float] = defaultdict(float)
-    original_build = run._build
 
     def wrap(owner, method: str, label: str) -> None:
         inner = getattr(owner, method)
@@ -75,8 +72,7 @@ def stage_budget() -> tuple[dict[str, float], float]:
 
         setattr(owner, method, timed)
 
-    def build_and_wrap() -> None:
-        original_build()
+    def build_and_wrap(run: Run) -> None:
         node = run.dut
         for label, path, method in STAGES:
             owner = node
@@ -85,7 +81,7 @@ def stage_budget() -> tuple[dict[str, float], float]:
             wrap(owner, method, label)
         wrap(node, "step", "whole step")
 
-    run._build = build_and_wrap
+    run.observers = (WhenBuilt(build_and_wrap),)
     record = run.execute()
     per_sample = {label: seconds / record.step_count * 1e6 for label, seconds in spent.items()}
     return per_sample, per_sample.pop("whole step")

@@ -13,7 +13,7 @@ from harness.plant import Plant, find_fmu
 STEPS = 20000
 REPEATS = 5
 H = 1e-3
-INPUTS = ["u_cmd_1", "u_cmd_2", "u_cmd_3", "pulse_onset", "pulse_duration", "pulse_peak",
+INPUTS = ["u_cmd_1", "u_cmd_2", "u_cmd_3", "pulse_1_onset", "pulse_1_duration", "pulse_1_peak",
           "obstacle_1_nx", "obstacle_1_d", "obstacle_1_vx"]
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from harness import fmus
 from harness.plan.loader import load_plan
-from harness.runner import Run, RunOptions
+from harness.runner import Run, RunOptions, WhenBuilt
 from harness.plant import Plant, find_fmu
 
 PLAN = Path(__file__).resolve().parents[1] / "test_plans" / "tendril" / "static-taps-reference.toml"
@@ -55,10 +55,8 @@ class Budget:
 def budgeted_run(plan_path: Path, out_dir: str) -> tuple[float, dict[str, float], int]:
     run = Run(load_plan(plan_path), RunOptions(out_dir=out_dir))
     budget = Budget()
-    original_build = run._build
 
-    def build_and_instrument() -> None:
-        original_build()
+    def build_and_instrument(run: Run) -> None:
         rig = run.rig
         for owner, attribute, label in (
                 (run.receiver, "step", "actuator node (commands -> plant inputs)"),
@@ -74,7 +72,7 @@ def budgeted_run(plan_path: Path, out_dir: str) -> tuple[float, dict[str, float]
                 (run.binding, "step", "plant FMU step (set, doStep, get)")):
             budget.wrap(owner, attribute, label)
 
-    run._build = build_and_instrument
+    run.observers = (WhenBuilt(build_and_instrument),)
     started = time.perf_counter()
     record = run.execute()
     wall = time.perf_counter() - started

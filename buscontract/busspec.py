@@ -1,5 +1,5 @@
-"""Bus spec strings (`--bus SPEC`): `lockstep`, `hub[:HOST:PORT]`, or a python-can `interface:channel`, each with
-optional `?bitrate=…&data_bitrate=…&fd=1`, parsed into a frozen BusSpec."""
+"""Bus spec strings (`--bus SPEC`): `lockstep`, `hub[:HOST:PORT][/CHANNEL]`, or a python-can `interface:channel`,
+each with optional `?bitrate=…&data_bitrate=…&fd=1`, parsed into a frozen BusSpec."""
 
 from __future__ import annotations
 
@@ -14,13 +14,17 @@ PYTHON_CAN = "python-can"
 DEFAULT_HUB_HOST = "127.0.0.1"
 DEFAULT_HUB_PORT = 29536
 
+HUB_CHANNEL = "can0"        # the hub channel of a robot's main bus (its diagnostics: `diag`)
+
+_CHANNEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 _HOSTNAME = re.compile(r"[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?|\[[0-9A-Fa-f:.]+\]")
 _TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
 
 
 @dataclass(frozen=True)
 class BusSpec:
-    """A parsed bus spec. `kind` is lockstep, hub or python-can; `spec` is the text it came from."""
+    """A parsed bus spec. `kind` is lockstep, hub or python-can; `spec` is the text it came from. A hub spec's
+    `channel` is the hub channel it joins (`can0` unless the spec names one: `hub/diag`)."""
 
     kind: str
     spec: str
@@ -71,14 +75,11 @@ def _parse(spec: str) -> BusSpec:
 def _parse_head(head: str, spec: str) -> BusSpec:
     if head == LOCKSTEP:
         return BusSpec(LOCKSTEP, spec)
-    if head == HUB:
-        return BusSpec(HUB, spec, host=DEFAULT_HUB_HOST, port=DEFAULT_HUB_PORT)
+    if head == HUB or head.startswith((HUB + ":", HUB + "/")):
+        return _parse_hub(head[len(HUB):], spec)
     interface, has_channel, channel = head.partition(":")
     if interface == LOCKSTEP:
         raise _SpecError("lockstep takes no channel")
-    if interface == HUB:
-        host, port = _parse_address(channel)
-        return BusSpec(HUB, spec, host=host, port=port)
     if interface not in can.interfaces.VALID_INTERFACES:
         known = ", ".join(sorted(can.interfaces.VALID_INTERFACES))
         raise _SpecError(f"unknown interface {interface!r} (expected lockstep, hub or one of python-can's: {known})")
@@ -87,10 +88,19 @@ def _parse_head(head: str, spec: str) -> BusSpec:
     return BusSpec(PYTHON_CAN, spec, interface=interface, channel=channel)
 
 
+def _parse_hub(rest: str, spec: str) -> BusSpec:
+    """`[:HOST:PORT][/CHANNEL]` after `hub`."""
+    address, has_channel, channel = rest.partition("/")
+    if has_channel and not _CHANNEL.fullmatch(channel):
+        raise _SpecError(f"bad hub channel {channel!r} (letters, digits, '_', '.', '-'; e.g. hub/diag)")
+    host, port = _parse_address(address[1:]) if address else (DEFAULT_HUB_HOST, DEFAULT_HUB_PORT)
+    return BusSpec(HUB, spec, channel=channel if has_channel else HUB_CHANNEL, host=host, port=port)
+
+
 def _parse_address(address: str) -> tuple[str, int]:
     host, has_port, port = address.rpartition(":")
     if not has_port or not host:
-        raise _SpecError("expected hub or hub:HOST:PORT")
+        raise _SpecError("expected hub or hub:HOST:PORT (then optionally /CHANNEL)")
     if not _HOSTNAME.fullmatch(host):
         raise _SpecError(f"bad host {host!r}")
     return host.strip("[]"), _parse_int("port", port, 1, 65535)
@@ -133,18 +143,13 @@ def _parse_int(name: str, text: str, low: int, high: int) -> int:
     return number
 
 
-HUB_CHANNEL = "can0"
-
-
 class BusOpenError(RuntimeError):
     """The bus a spec names cannot be opened (no hub listening, interface missing); one line, names the spec."""
 
 
 def open_bus(spec: "str | BusSpec", node: str = "node", receive_own_messages: bool = False):
-    """A python-can bus for a `hub` or python-can spec (the rig opens `lockstep` itself: it lives inside a run)."""
-    import logging
-    import socket
-
+    """A python-can bus for a `hub` or python-can spec (the rig opens `lockstep` itself: it lives inside a run).
+    A hub spec opens the `righub` client (buscontract.hubclient) on its channel, with CAN FD if it says `fd=1`."""
     import can
 
     parsed = parse_bus_spec(spec) if isinstance(spec, str) else spec
@@ -152,15 +157,15 @@ def open_bus(spec: "str | BusSpec", node: str = "node", receive_own_messages: bo
         raise BusOpenError(f"bus spec {parsed.spec!r}: a lockstep bus lives inside a run of the rig")
     try:
         if parsed.kind == HUB:
-            try:  # fail fast: the stock socketcand client retries (and prints) for 10 s
-                socket.create_connection((parsed.host, parsed.port), timeout=1.0).close()
-            except OSError as error:
+            from buscontract.hubclient import HubBus, HubConnectError
+
+            try:
+                return HubBus(channel=parsed.channel, host=parsed.host, port=parsed.port, fd=parsed.fd,
+                              bitrate=parsed.bitrate, data_bitrate=parsed.data_bitrate,
+                              receive_own_messages=receive_own_messages)
+            except HubConnectError as error:
                 raise BusOpenError(f"bus spec {parsed.spec!r}: no hub listens on {parsed.host}:{parsed.port} "
-                                   f"({error.strerror or error}); start one with `harness bus hub`") from None
-            # the stock client warns for every frame split across TCP reads (QUIRKS.md)
-            logging.getLogger("can.interfaces.socketcand").setLevel(logging.ERROR)
-            return can.Bus(interface="socketcand", host=parsed.host, port=parsed.port, channel=HUB_CHANNEL,
-                           receive_own_messages=receive_own_messages)
+                                   f"({str(error).rsplit(': ', 1)[-1]}); start one with `harness bus hub`") from None
         return can.Bus(receive_own_messages=receive_own_messages, **parsed.python_can_kwargs())
     except (OSError, can.CanError, ImportError) as error:
         raise BusOpenError(f"bus spec {parsed.spec!r}: cannot open it for node {node!r}: {error}") from None

@@ -1,5 +1,6 @@
-"""Loading the contract's DBC files from package data, and the few contract facts that are not in the DBC itself
-(which message carries each operator goal, the priority classes of the id ranges)."""
+"""Loading the contract's DBC files (from package data, or any path), the facts the DBC attributes carry (which
+diag signal carries each detector's output), and the one contract fact that is not in a DBC: the priority
+classes of the id ranges."""
 
 from __future__ import annotations
 
@@ -12,23 +13,6 @@ import cantools
 from cantools.database.can import Database, Message, Signal
 
 _ROBOT_NAME = re.compile(r"[a-z][a-z0-9_]*")
-
-#: Operator goal name (as in a test plan's `[operator] goal`) → the DBC message that carries it, per robot.
-#: `estop` is the EStop frame: a stop must win arbitration, so it sits at the top of the id space, not with the goals.
-GOAL_MESSAGES: dict[str, dict[str, str]] = {
-    "tendril": {
-        "enable": "GoalEnable",
-        "hold": "GoalHold",
-        "move_to": "GoalMoveTo",
-        "circumnutation": "GoalCircumnutation",
-        "trajectory": "GoalTrajectory",
-        "tap": "GoalTap",
-        "estop": "EStop",
-    },
-}
-
-#: Detector id -> the signal carrying its output on the robot's `diag` channel (DetectorOutputs).
-DIAG_SIGNALS: dict[str, str] = {"lw": "Lw", "lvn_raw": "LvnRaw", "lvn": "Lvn", "dim": "Dim", "mo": "Mo"}
 
 #: Priority classes in arbitration order; each owns an id range [low, high] (11-bit ids).
 PRIORITY_CLASSES: tuple[tuple[str, int, int], ...] = (
@@ -44,11 +28,17 @@ class ContractError(Exception):
     """A DBC of the contract is missing or malformed; the message names the file and the reason."""
 
 
-def dbc_path(robot: str, diag: bool = False) -> Path:
-    """Path of a robot's main-bus (or `diag`) DBC inside the installed package."""
-    if not _ROBOT_NAME.fullmatch(robot):
-        raise ContractError(f"robot name {robot!r}: expected lower-case letters, digits and '_'")
-    name = f"{robot}_diag.dbc" if diag else f"{robot}.dbc"
+def dbc_path(contract: str, diag: bool = False) -> Path:
+    """Path of a contract's main-bus (or `diag`) DBC. A contract key is either the name of a contract shipped in
+    this package (`buscontract/dbc/<name>.dbc`) or the path of a main-bus DBC file (ending in `.dbc`) anywhere;
+    its diagnostics DBC sits beside it as `<stem>_diag.dbc`."""
+    if contract.endswith(".dbc"):
+        main = Path(contract)
+        return main.with_name(f"{main.stem}_diag.dbc") if diag else main
+    if not _ROBOT_NAME.fullmatch(contract):
+        raise ContractError(f"contract {contract!r}: expected a packaged contract name (lower-case letters, digits "
+                            f"and '_') or the path of a .dbc file")
+    name = f"{contract}_diag.dbc" if diag else f"{contract}.dbc"
     return Path(str(importlib.resources.files("buscontract") / "dbc" / name))
 
 
@@ -103,3 +93,26 @@ def dbc_attribute(item: Message | Signal, name: str, default: object = None) -> 
     if definition is not None and definition.type_name == "ENUM":
         return definition.choices[int(attribute.value)]
     return attribute.value
+
+
+@functools.lru_cache(maxsize=None)
+def diag_signals(contract: str) -> dict[str, str]:
+    """Detector id -> the diag signal carrying its output each sample (DetectorId attributes of the diag DBC), in
+    signal order; empty when the contract has no diag DBC."""
+    try:
+        database = load_database(contract, diag=True)
+    except ContractError:
+        return {}
+    return {str(dbc_attribute(s, "DetectorId")): s.name for m in database.messages for s in m.signals
+            if dbc_attribute(s, "DetectorId", "")}
+
+
+@functools.lru_cache(maxsize=None)
+def detector_flags(contract: str) -> dict[str, str]:
+    """Detector id -> the diag signal flagging its output above threshold (DetectorFlag attributes)."""
+    try:
+        database = load_database(contract, diag=True)
+    except ContractError:
+        return {}
+    return {str(dbc_attribute(s, "DetectorFlag")): s.name for m in database.messages for s in m.signals
+            if dbc_attribute(s, "DetectorFlag", "")}

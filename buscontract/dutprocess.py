@@ -1,6 +1,6 @@
 """The command line of a DUT in its own process (`python -m <node module> --bus hub`): open the bus a spec names,
-build the node on a SYNC stepper, step it on every SYNC until the rig falls silent. Exit 0, or 2 with one line on
-bad input."""
+build the node on a SYNC stepper, announce it until the rig's first SYNC, step it on every SYNC until the rig falls
+silent. Exit 0; 1 with one line if no rig came within the join timeout; 2 with one line on bad input."""
 from __future__ import annotations
 
 import argparse
@@ -9,32 +9,45 @@ import sys
 from typing import Any, Callable, Sequence
 
 from buscontract.busspec import BusOpenError, open_bus
-from buscontract.sync import run_on_sync
+from buscontract.contract import ContractError
+from buscontract.sync import JoinTimeout, run_on_sync
 
 NodeFactory = Callable[[Any, argparse.Namespace, dict[str, Any]], Any]   # (stepper bus, arguments, config) -> node
+ContractKey = str | Callable[[dict[str, Any]], str]   # the node's contract key, or how its config decides it
 
 
 def run_dut_process(prog: str, description: str | None, build: NodeFactory,
                     add_arguments: Callable[[argparse.ArgumentParser], None] | None = None,
-                    argv: Sequence[str] | None = None) -> int:
+                    argv: Sequence[str] | None = None, *, contract: ContractKey) -> int:
+    """`contract`: the contract key the node speaks (a packaged contract's name or a DBC path), or a function of
+    the node's config giving it; the DUT module names it, this module names no robot."""
     parser = argparse.ArgumentParser(prog=prog, description=description)
     parser.add_argument("--bus", default="hub", help="bus spec (default: the rig's hub on 127.0.0.1)")
     parser.add_argument("--config", default="{}", help="JSON object of the node's config keys")
     parser.add_argument("--phase", type=float, default=0.0005, help="DUT phase within a step [s]")
-    parser.add_argument("--idle-timeout", type=float, default=10.0, help="stop after this long without SYNC [s]")
+    parser.add_argument("--join-timeout", type=float, default=60.0,
+                        help="give up if no rig sends SYNC this long after start [s] (default 60)")
+    parser.add_argument("--idle-timeout", type=float, default=10.0,
+                        help="after the first SYNC: stop after this long without SYNC [s] (default 10)")
     if add_arguments is not None:
         add_arguments(parser)
     args = parser.parse_args(argv)
     try:
         config = json.loads(args.config)
+        if not isinstance(config, dict):
+            raise ValueError(f"--config {args.config!r}: expected a JSON object")
+        key = contract(config) if callable(contract) else contract
         bus = open_bus(args.bus, "dut")
     except (ValueError, BusOpenError) as error:
         print(f"{prog}: {error}", file=sys.stderr)
         return 2
     try:
-        steps = run_on_sync(lambda stepper: build(stepper, args, config), bus, config.get("robot", "tendril"),
-                            round(args.phase * 1e9), args.idle_timeout)
-    except ValueError as error:
+        steps = run_on_sync(lambda stepper: build(stepper, args, config), bus, key, round(args.phase * 1e9),
+                            args.idle_timeout, args.join_timeout)
+    except JoinTimeout as error:
+        print(f"{prog}: {args.bus}: {error}", file=sys.stderr)
+        return 1
+    except (ValueError, ContractError) as error:
         print(f"{prog}: {error}", file=sys.stderr)
         return 2
     finally:

@@ -17,9 +17,9 @@ FRAME_STATUS = "SensorFrameStatus"
 FRAME_COUNT_LIMIT = 65534            # the status counts saturate here (0xFFFF is the not-available value)
 
 
-def detector_ids(robot: str = "tendril") -> dict[str, int]:
+def detector_ids(contract: str) -> dict[str, int]:
     """Detector name -> wire id, from the DBC's value table (the DESIGN.md detector ids)."""
-    signal = codecs_for(robot)[EVENT_VALUE].message.get_signal_by_name("Detector")
+    signal = codecs_for(contract)[EVENT_VALUE].message.get_signal_by_name("Detector")
     return {str(name): int(raw) for raw, name in signal.choices.items()}
 
 
@@ -51,13 +51,13 @@ class FrameStatusCounts:
 class EventEncoder:
     """The DUT side: frames (id, payload) for contact events and obstacle-map entries."""
 
-    def __init__(self, robot: str = "tendril"):
-        codecs = codecs_for(robot, strict=False)
+    def __init__(self, contract: str):
+        codecs = codecs_for(contract, strict=False)
         self._time: MessageCodec = codecs[EVENT_TIME]
         self._value: MessageCodec = codecs[EVENT_VALUE]
-        self._map: MessageCodec = codecs[MAP_ENTRY]
-        self._status: MessageCodec = codecs[FRAME_STATUS]
-        self._ids = detector_ids(robot)
+        self._map: MessageCodec | None = codecs.get(MAP_ENTRY)          # not every contract has these
+        self._status: MessageCodec | None = codecs.get(FRAME_STATUS)
+        self._ids = detector_ids(contract)
         self._counter = 0
 
     def event(self, event: ContactEvent) -> list[tuple[int, bytes]]:
@@ -71,9 +71,13 @@ class EventEncoder:
         return [(self._time.frame_id, time_frame), (self._value.frame_id, value_frame)]
 
     def map_entry(self, entry: MapEntry) -> tuple[int, bytes]:
+        if self._map is None:
+            raise ValueError(f"the contract has no {MAP_ENTRY} message")
         return self._map.frame_id, self._map.encode((entry.index, *entry.position, int(entry.valid)))
 
     def frame_status(self, counts: FrameStatusCounts) -> tuple[int, bytes]:
+        if self._status is None:
+            raise ValueError(f"the contract has no {FRAME_STATUS} message")
         raws = (counts.missing, counts.frozen, counts.corrupted, counts.wrong_length)
         return self._status.frame_id, self._status.encode_raw(tuple(min(r, FRAME_COUNT_LIMIT) for r in raws))
 
@@ -86,11 +90,13 @@ def _unit(direction: tuple[float, float, float]) -> tuple[float, float, float]:
 class EventAssembler:
     """The rig side: feed every received frame; complete contact events and map entries come out."""
 
-    def __init__(self, robot: str = "tendril"):
-        codecs = codecs_for(robot)
-        self._time, self._value, self._map = codecs[EVENT_TIME], codecs[EVENT_VALUE], codecs[MAP_ENTRY]
-        self._status = codecs[FRAME_STATUS]
-        self._names = {raw: name for name, raw in detector_ids(robot).items()}
+    def __init__(self, contract: str):
+        codecs = codecs_for(contract)
+        self._time, self._value = codecs[EVENT_TIME], codecs[EVENT_VALUE]
+        self._map, self._status = codecs.get(MAP_ENTRY), codecs.get(FRAME_STATUS)   # optional reports
+        self._map_id = self._map.frame_id if self._map is not None else None
+        self._status_id = self._status.frame_id if self._status is not None else None
+        self._names = {raw: name for name, raw in detector_ids(contract).items()}
         self._times: dict[int, int] = {}
         self.unpaired = 0
         self.events: list[ContactEvent] = []
@@ -111,12 +117,12 @@ class EventAssembler:
                 return
             name = self._names.get(int(detector), f"detector_{int(detector)}")
             self.events.append(ContactEvent(name, time_ns, float(magnitude), (dx, dy, dz)))
-        elif arbitration_id == self._map.frame_id:
+        elif arbitration_id == self._map_id:
             index, x, y, z, valid = self._map.decode(data)
             entry = MapEntry(int(index), (x, y, z), bool(valid))
             if entry.valid:
                 self.map[entry.index] = entry
             else:
                 self.map.pop(entry.index, None)
-        elif arbitration_id == self._status.frame_id:
+        elif arbitration_id == self._status_id:
             self.frame_status = FrameStatusCounts(*(int(raw) for raw in self._status.decode_raw(data)))

@@ -1,15 +1,17 @@
 """The SYNC and heartbeat conventions: each step the rig sends SYNC (rolling counter + virtual time, integer ns since
-2000-01-01T00:00:00Z); the DUT answers with a Heartbeat echoing that counter once it has finished the step."""
+2000-01-01T00:00:00Z) after that step's other frames; the DUT answers with a Heartbeat echoing that counter once it
+has finished the step. Before its first SYNC a DUT process announces itself (a not-ready Heartbeat and its Version)."""
 
 from __future__ import annotations
 
 import functools
+import time
 from dataclasses import dataclass
 
 from cantools.database.can import Database
 
 from buscontract.codec import CodecError, MessageCodec
-from buscontract.contract import load_database
+from buscontract.contract import contract_version, load_database
 from buscontract.e2e import next_counter
 
 NS_PER_SECOND = 1_000_000_000
@@ -17,6 +19,8 @@ NS_PER_SECOND = 1_000_000_000
 EPOCH_UNIX_NS = 946_684_800 * NS_PER_SECOND
 SYNC_MESSAGE = "Sync"
 HEARTBEAT_MESSAGE = "Heartbeat"
+VERSION_MESSAGE = "Version"
+ANNOUNCE_PERIOD = 0.1               # s: a DUT process repeats its announcement this often until its first SYNC
 
 _HEARTBEAT_SIGNALS = {
     "sync_counter": "HeartbeatSyncCounter",
@@ -25,6 +29,13 @@ _HEARTBEAT_SIGNALS = {
     "fault": "HeartbeatFault",
     "overrun": "HeartbeatOverrun",
 }
+_VERSION_SIGNALS = ("ContractMajor", "ContractMinor", "SoftwareMajor", "SoftwareMinor", "SoftwarePatch",
+                    "SoftwareBuild")
+_NOT_AVAILABLE = 0xFF               # a Version field's not-available raw value (SoftwareBuild: 0xFFFFFF)
+
+
+class JoinTimeout(RuntimeError):
+    """A DUT process announced itself for its whole join timeout and no SYNC came."""
 
 
 def seconds_to_ns(seconds: float) -> int:
@@ -62,8 +73,28 @@ class Heartbeat:
     overrun: bool = False
 
     def answers(self, sync: Sync) -> bool:
-        """True if this heartbeat closes the step that `sync` opened."""
-        return self.sync_counter == sync.counter
+        """True if this heartbeat closes the step that `sync` opened (an announcement, not ready, closes none)."""
+        return self.ready and self.sync_counter == sync.counter
+
+
+@dataclass(frozen=True)
+class DutVersion:
+    """What a DUT's Version frame says: the contract (major, minor) it was built against (None: not available)
+    and its software version."""
+
+    contract: tuple[int, int] | None
+    software: tuple[int, int, int]
+    build: int = 0
+
+    @property
+    def software_text(self) -> str:
+        """`major.minor.patch`, with `+<build>` (hex) when the build id is set."""
+        text = ".".join(str(v) for v in self.software)
+        return text + (f"+{self.build:x}" if self.build else "")
+
+    @property
+    def contract_text(self) -> str | None:
+        return None if self.contract is None else f"{self.contract[0]}.{self.contract[1]}"
 
 
 class SyncConvention:
@@ -73,16 +104,22 @@ class SyncConvention:
     def __init__(self, database: Database) -> None:
         self.sync = MessageCodec(database.get_message_by_name(SYNC_MESSAGE))
         self.heartbeat = MessageCodec(database.get_message_by_name(HEARTBEAT_MESSAGE))
+        self.version = MessageCodec(database.get_message_by_name(VERSION_MESSAGE))
+        self.contract_version = contract_version(database)
         if self.sync.signal_names != ("SyncCounter", "SyncTime"):
             raise CodecError(f"{SYNC_MESSAGE}: expected signals SyncCounter, SyncTime; got {self.sync.signal_names}")
         self._heartbeat_order = tuple(self.heartbeat.index(name) for name in _HEARTBEAT_SIGNALS.values())
         if sorted(self._heartbeat_order) != list(range(len(self.heartbeat.signal_names))):
             raise CodecError(f"{HEARTBEAT_MESSAGE}: expected signals {', '.join(_HEARTBEAT_SIGNALS.values())}")
+        if self.version.signal_names != _VERSION_SIGNALS:
+            raise CodecError(f"{VERSION_MESSAGE}: expected signals {', '.join(_VERSION_SIGNALS)}; "
+                             f"got {self.version.signal_names}")
 
     @classmethod
     @functools.lru_cache(maxsize=None)
-    def for_robot(cls, robot: str) -> SyncConvention:
-        return cls(load_database(robot))
+    def for_robot(cls, contract: str) -> SyncConvention:
+        """The convention of a contract key (a packaged contract's name or a main-bus DBC path)."""
+        return cls(load_database(contract))
 
     def encode_sync(self, counter: int, time_ns: int) -> bytes:
         return self.sync.encode_raw((counter, time_ns))
@@ -102,6 +139,25 @@ class SyncConvention:
         raws = self.heartbeat.decode_raw(data)
         counter, ready, enabled, fault, overrun = (int(raws[position]) for position in self._heartbeat_order)
         return Heartbeat(counter, bool(ready), bool(enabled), bool(fault), bool(overrun))
+
+    def encode_version(self, version: DutVersion) -> bytes:
+        contract = version.contract or (_NOT_AVAILABLE, _NOT_AVAILABLE)
+        return self.version.encode_raw((*contract, *version.software, version.build))
+
+    def decode_version(self, data: bytes) -> DutVersion:
+        major, minor, *software, build = (int(raw) for raw in self.version.decode_raw(data))
+        contract = None if _NOT_AVAILABLE in (major, minor) else (major, minor)
+        return DutVersion(contract, tuple(software), build)  # type: ignore[arg-type]
+
+    def announcement(self, node) -> list[tuple[int, bytes]]:
+        """What a DUT process sends until its first SYNC: a Heartbeat that is not ready (it closes no step) and its
+        Version — the node's `version` (software, optionally with a fourth build field) and `contract_version`
+        (default: the version of the contract loaded here)."""
+        version = tuple(int(v) for v in (getattr(node, "version", None) or ()))
+        software, build = (version + (0, 0, 0))[:3], (version[3] if len(version) > 3 else 0)
+        contract = tuple(getattr(node, "contract_version", None) or self.contract_version)
+        return [(self.heartbeat.frame_id, self.encode_heartbeat(Heartbeat(0, ready=False))),
+                (self.version.frame_id, self.encode_version(DutVersion(contract, software, build)))]
 
 
 class SyncSender:
@@ -131,7 +187,9 @@ def receive_all(bus) -> list:
 
 class SyncStepper:
     """Drives a DUT node in its own process: reads the bus until the next SYNC frame, keeping every frame it
-    reads for the node (`drain()`), so the node's step sees exactly what arrived up to that SYNC."""
+    reads for the node (`drain()`). The rig sends SYNC last in its step, so the frames before a SYNC are that
+    step's; the node gets the SYNC first, then those frames in their order of arrival — what an in-process node
+    drains (SYNC wins arbitration there)."""
 
     def __init__(self, bus, convention: SyncConvention) -> None:
         self.bus = bus
@@ -140,14 +198,33 @@ class SyncStepper:
         self._buffer: list = []
 
     def wait_for_sync(self, timeout: float) -> Sync | None:
-        """The next SYNC (None after `timeout` seconds of silence); frames before it stay buffered."""
+        """The next SYNC (None if none came within `timeout` seconds); the frames before it stay buffered."""
+        deadline = time.monotonic() + timeout
         while True:
-            message = self.bus.recv(timeout)
-            if message is None:
+            message = self.bus.recv(max(0.0, deadline - time.monotonic()))
+            if message is not None:
+                if message.arbitration_id == self._sync_id and not message.is_error_frame:
+                    self._buffer.insert(0, message)
+                    return self.convention.decode_sync(bytes(message.data))
+                self._buffer.append(message)
+            if time.monotonic() >= deadline:   # other traffic does not keep the wait alive
                 return None
-            self._buffer.append(message)
-            if message.arbitration_id == self._sync_id and not message.is_error_frame:
-                return self.convention.decode_sync(bytes(message.data))
+
+    def join(self, frames: list[tuple[int, bytes]], timeout: float, period: float = ANNOUNCE_PERIOD) -> Sync | None:
+        """Announce: send `frames` every `period` seconds until the first SYNC arrives (returned; None after
+        `timeout` seconds), so a rig started before or after this process sees it before its SYNC 0."""
+        import can
+
+        messages = [can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, check=False)
+                    for frame_id, data in frames]
+        deadline = time.monotonic() + timeout
+        while (remaining := deadline - time.monotonic()) > 0:
+            for message in messages:
+                self.bus.send(message)
+            sync = self.wait_for_sync(min(period, remaining))
+            if sync is not None:
+                return sync
+        return None
 
     def drain(self) -> list:
         messages, self._buffer = self._buffer, []
@@ -157,13 +234,19 @@ class SyncStepper:
         self.bus.send(message, timeout)
 
 
-def run_on_sync(node_factory, bus, robot: str, phase_ns: int, idle_timeout: float) -> int:
-    """A DUT in its own process: build the node on a SyncStepper over `bus`, then step it on every SYNC (at the
-    SYNC's virtual time + phase) until the rig falls silent for `idle_timeout` seconds; returns the steps made."""
-    stepper = SyncStepper(bus, SyncConvention.for_robot(robot))
+def run_on_sync(node_factory, bus, contract: str, phase_ns: int, idle_timeout: float, join_timeout: float) -> int:
+    """A DUT in its own process: build the node on a SyncStepper over `bus` (`contract`: the contract key the node
+    speaks), announce it until the first SYNC (JoinTimeout after `join_timeout` seconds), then step it on every
+    SYNC (at the SYNC's virtual time + phase) until no SYNC comes for `idle_timeout` seconds; the steps made."""
+    convention = SyncConvention.for_robot(contract)
+    stepper = SyncStepper(bus, convention)
     node = node_factory(stepper)
+    sync = stepper.join(convention.announcement(node), join_timeout)
+    if sync is None:
+        raise JoinTimeout(f"no SYNC within {join_timeout:g} s of announcing (is the rig running on this bus?)")
     steps = 0
-    while (sync := stepper.wait_for_sync(idle_timeout)) is not None:
+    while sync is not None:
         node.step(sync.time_ns + phase_ns)
         steps += 1
+        sync = stepper.wait_for_sync(idle_timeout)
     return steps

@@ -12,7 +12,8 @@ from typing import Any
 import can
 
 from buscontract.codec import codecs_for
-from buscontract.contract import DIAG_SIGNALS, GOAL_MESSAGES
+from buscontract.contract import detector_flags, diag_signals
+from buscontract.goals import goal_message_names
 from buscontract.e2e import E2EChecker, E2ESender, FrameStatus
 from buscontract.events import ContactEvent, EventEncoder, FrameStatusCounts, MapEntry
 from buscontract.dutprocess import run_dut_process
@@ -21,6 +22,7 @@ from contact.controller import GoalTracker, InverseStatics, ObstacleMap, Section
 from contact.sensing import DetectorBank
 
 VERSION = (0, 1, 0)
+CONTRACT = "tendril"                # the contract key (buscontract) this node speaks unless config.robot names one
 CONTRACT_VERSION = (1, 1)           # the bus contract this node was written against (its Version frame says so)
 EVENT_SPACING_NS = 10_000_000       # the contract's minimum interval between contact events
 GUARD_SAMPLES = 12                  # after a bad or missing sensor frame, no event for this many samples
@@ -32,6 +34,7 @@ CONFIG_KEYS = {"robot", "thresholds", *CONTROLLER_DEFAULTS}
 
 class ContinuumNode:
     version = VERSION
+    contract_version = CONTRACT_VERSION
 
     def __init__(self, bus: can.BusABC, diag: can.BusABC | None = None, preset: str | None = None,
                  config: dict[str, Any] | None = None):
@@ -43,7 +46,7 @@ class ContinuumNode:
                              f"(known: {', '.join(sorted(CONFIG_KEYS))})")
         if config["actuation"] not in ("position", "tension"):
             raise ValueError(f"ContinuumNode: config.actuation = {config['actuation']!r} is not position or tension")
-        self.robot = config.get("robot", "tendril")
+        self.robot = config.get("robot", CONTRACT)
         self.bank = DetectorBank.from_preset(self.robot, preset or "tuned-static", config.get("thresholds"))
         self.thresholds = self.bank.thresholds()
         model = self.bank.model
@@ -69,7 +72,8 @@ class ContinuumNode:
         self._heartbeats: dict[tuple[int, bool, bool], bytes] = {}
         self.checkers = {codecs[name].frame_id: (name, E2EChecker(codecs[name]))
                          for name in ("TendonLengths", "TendonTensions", "MotorPositions")}
-        goals = GOAL_MESSAGES[self.robot]
+        goals = goal_message_names(self.robot)
+        self.goal_names = goals
         self.goal_ids = {codecs[message].frame_id: goal for goal, message in goals.items()}
         self.trajectory_checker = E2EChecker(codecs[goals["trajectory"]])
         self.estop_checker = E2EChecker(codecs[goals["estop"]])
@@ -114,7 +118,7 @@ class ContinuumNode:
 
     def _goal(self, goal: str, data: bytes) -> None:
         now = self._now_s()
-        codec = self.codecs[GOAL_MESSAGES[self.robot][goal]]
+        codec = self.codecs[self.goal_names[goal]]
         if goal == "estop":
             if self.estop_checker.check(data).usable and codec.decode(data)[0] >= 0.5:
                 self.stopped = True
@@ -231,14 +235,14 @@ class ContinuumNode:
                                    is_extended_id=False, check=False))
 
     def _diag_layout(self) -> tuple[list, list[int]]:
-        """The detectors in DIAG_SIGNALS order (None where the preset runs none) and, for each diag signal in codec
-        order, its place in the per-sample source list of `_send_diag`."""
-        detectors = [self.bank.detectors.get(detector) for detector in DIAG_SIGNALS]
-        fields = list(DIAG_SIGNALS.values())
+        """The detectors in the diag DBC's order (None where the preset runs none) and, for each diag signal in
+        codec order, its place in the per-sample source list of `_send_diag`."""
+        outputs, flags = diag_signals(self.robot), detector_flags(self.robot)
+        detectors = [self.bank.detectors.get(detector) for detector in outputs]
         places = {"DiagSyncCounter": 0, "DiagSampleTime": 1, "DimDirectionX": 2, "DimDirectionY": 3,
                   "DimDirectionZ": 4}
-        places.update({field: 5 + k for k, field in enumerate(fields)})
-        places.update({f"{field}Above": 5 + len(fields) + k for k, field in enumerate(fields)})
+        places.update({signal: 5 + k for k, signal in enumerate(outputs.values())})
+        places.update({flags[detector]: 5 + len(outputs) + k for k, detector in enumerate(outputs)})
         return detectors, [places[name] for name in self.diag_codec.signal_names]
 
     def _send(self, frame_id: int, data: bytes) -> None:
@@ -251,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
 
     return run_dut_process("python -m contact.continuum", __doc__,
                            lambda stepper, args, config: ContinuumNode(stepper, None, args.preset, config),
-                           preset_argument, argv)
+                           preset_argument, argv, contract=lambda config: config.get("robot", CONTRACT))
 
 
 if __name__ == "__main__":

@@ -107,11 +107,6 @@ def preset_file(robot: str) -> Path:
     return PRESET_DIR / f"{robot}.toml"
 
 
-def available_presets(robot: str, path: Path | None = None) -> list[str]:
-    path = Path(path) if path is not None else preset_file(robot)
-    return sorted(_read(path).get("presets", {}))
-
-
 def load_preset(robot: str, name: str, path: Path | str | None = None) -> Preset:
     """The preset `name` of `robot` (from `path`, by default contact/presets/<robot>.toml)."""
     if robot not in MODEL_TYPES:

@@ -29,14 +29,6 @@ def _add_fmus(subparsers) -> None:
     actions.add_parser("validate", help="run fmpy's validator on every FMU").set_defaults(handler=fmus.main_validate)
 
 
-def _add_simulate(subparsers) -> None:
-    from harness import simulate
-
-    parser = subparsers.add_parser("simulate", help="run a plant FMU open-loop and print a summary")
-    simulate.add_arguments(parser)
-    parser.set_defaults(handler=simulate.main)
-
-
 def _add_bus(subparsers) -> None:
     from harness.hub import cli as hub_cli
 
@@ -68,7 +60,7 @@ def _add_plans(subparsers) -> None:
     report.set_defaults(handler=run_cli.main_report)
 
 
-COMMANDS: tuple[Callable, ...] = (_add_fmus, _add_simulate, _add_bus, _add_plans)
+COMMANDS: tuple[Callable, ...] = (_add_fmus, _add_bus, _add_plans)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,4 +1,5 @@
-"""Building, listing and validating the plant FMUs (CMake from fmus/ into build/fmus/, fmpy's validator)."""
+"""Building, listing and validating the plant FMUs (CMake from fmus/ into build/fmus/, or any project using
+fmus/cmake/AddFmu.cmake; fmpy's validator)."""
 from __future__ import annotations
 
 import os
@@ -28,9 +29,16 @@ def fmi_headers_dir() -> Path:
 def build(output_dir: Path = DEFAULT_FMU_DIR, build_dir: Path = CMAKE_BUILD_DIR, jobs: int | None = None,
           quiet: bool = True) -> list[Path]:
     """Configure and build every FMU with CMake; returns the .fmu paths written."""
+    return build_project(FMU_SOURCE_DIR, output_dir, build_dir, jobs, quiet)
+
+
+def build_project(source_dir: Path, output_dir: Path, build_dir: Path, jobs: int | None = None,
+                  quiet: bool = True) -> list[Path]:
+    """Configure and build a CMake project whose FMUs use fmus/cmake/AddFmu.cmake (fmus/ itself, or a robot
+    defined elsewhere); returns the .fmu paths in `output_dir`."""
     if shutil.which("cmake") is None:
         raise BuildError("cmake is not on PATH; install cmake (and a C compiler) to build the FMUs")
-    configure = ["cmake", "-S", str(FMU_SOURCE_DIR), "-B", str(build_dir),
+    configure = ["cmake", "-S", str(source_dir), "-B", str(build_dir),
                  f"-DFMI_HEADERS_DIR={fmi_headers_dir()}", f"-DFMU_OUTPUT_DIR={output_dir}"]
     compile_ = ["cmake", "--build", str(build_dir), "--parallel", str(jobs or os.cpu_count() or 1)]
     for command in (configure, compile_):
@@ -38,7 +46,7 @@ def build(output_dir: Path = DEFAULT_FMU_DIR, build_dir: Path = CMAKE_BUILD_DIR,
         if result.returncode != 0:
             tail = "\n".join(((result.stdout or "") + (result.stderr or "")).splitlines()[-30:])
             raise BuildError(f"{' '.join(command)} failed:\n{tail}")
-    return list_fmus([output_dir])
+    return list_fmus([Path(output_dir)])
 
 
 def list_fmus(folders: list[Path] | None = None) -> list[Path]:

@@ -1,41 +1,108 @@
 """The metric names a run can report and a plan can expect (DESIGN.md §3, `<thing>.<quantity>`), each with its
-unit; per-detector metrics exist for every detector id of the bus contract."""
+unit, and the producers behind them: a metric exists for a plan only where a producer can compute it for that
+plant, contract and DUT, so a plan cannot expect a number no run will ever produce."""
 from __future__ import annotations
 
 import re
-
-DETECTOR_METRICS = {
-    "recall": "1", "false_alarms": "1", "false_alarm_rate": "1/s", "latency_median": "s", "latency_p95": "s",
-    "force_error": "N", "direction_error": "rad", "detections": "1",
-}
-
-RUN_METRICS = {
-    "truth.episodes": "1",
-    "force.error": "N", "force.direction_error": "rad", "contact.location_error": "m",
-    "stiffness.estimate": "N/m", "stiffness.relative_error": "1", "stiffness.class_correct": "1",
-    "map.error": "m", "map.entries": "1",
-    "admittance.peak_force": "N", "admittance.settling_time": "s",
-    "bus.load_max": "1", "bus.load_mean": "1", "bus.frames_lost": "1", "bus.error_frames": "1",
-    "bus.rejected_commands": "1",
-    "safety.command_timeouts": "1",
-    "dut.frames_missing": "1", "dut.frames_frozen": "1", "dut.frames_corrupted": "1", "dut.frames_wrong_length": "1",
-    "golden.max_deviation": "1",
-}
+from dataclasses import dataclass
+from typing import Callable
 
 TIMING_PREFIX = "timing."
-DETECTORS = ("lw", "lp", "lvn_raw", "lvn", "dim", "mo", "torque", "torque_rate")
-_DETECTOR_METRIC = re.compile(r"^(?P<detector>[a-z_]+)\.(?P<quantity>[a-z_0-9]+)$")
+DETECTOR_METRICS = {
+    "recall": "1", "false_alarms": "1", "false_alarm_rate": "1/s", "latency_median": "s", "latency_p95": "s",
+    "direction_error": "rad", "detections": "1",
+}
+FORCE_METRICS = {"force_error": "N"}
+FORCE_DETECTORS = ("dim", "torque")       # contract detector ids whose event magnitude is a force estimate [N]
+_DETECTOR_METRIC = re.compile(r"^(?P<detector>[a-z_0-9]+)\.(?P<quantity>[a-z_0-9]+)$")
+
+
+@dataclass(frozen=True)
+class MetricSources:
+    """What a plan's runs have to compute metrics from."""
+
+    detectors: tuple[str, ...]            # the contract's detector ids (its ContactEventValue value table)
+    messages: frozenset[str]              # the contract's messages
+    has_dut: bool
+    has_golden: bool
+    has_obstacles: bool
+    has_actuators: bool
+
+
+Producer = Callable[[MetricSources], dict[str, str]]
+PRODUCERS: dict[str, Producer] = {}
+
+
+def producer(name: str) -> Callable[[Producer], Producer]:
+    def add(function: Producer) -> Producer:
+        PRODUCERS[name] = function
+        return function
+    return add
+
+
+@producer("scoring")
+def _scoring(sources: MetricSources) -> dict[str, str]:
+    if not sources.has_dut:
+        return {}
+    out = {f"{d}.{q}": unit for d in sources.detectors for q, unit in DETECTOR_METRICS.items()}
+    out.update({f"{d}.{q}": unit for d in sources.detectors if d in FORCE_DETECTORS for q, unit in FORCE_METRICS.items()})
+    return out
+
+
+@producer("truth")
+def _truth(sources: MetricSources) -> dict[str, str]:
+    return {"truth.episodes": "1"}
+
+
+@producer("obstacle_map")
+def _obstacle_map(sources: MetricSources) -> dict[str, str]:
+    if sources.has_dut and sources.has_obstacles and "ObstacleMapEntry" in sources.messages:
+        return {"map.error": "m", "map.entries": "1"}
+    return {}
+
+
+@producer("bus")
+def _bus(sources: MetricSources) -> dict[str, str]:
+    return {"bus.load_max": "1", "bus.load_mean": "1", "bus.frames_lost": "1", "bus.error_frames": "1",
+            "bus.frames": "1"}
+
+
+@producer("safety")
+def _safety(sources: MetricSources) -> dict[str, str]:
+    return {"safety.command_timeouts": "1", "bus.rejected_commands": "1"} if sources.has_actuators else {}
+
+
+@producer("dut_reports")
+def _dut_reports(sources: MetricSources) -> dict[str, str]:
+    if sources.has_dut and "SensorFrameStatus" in sources.messages:
+        return {f"dut.frames_{k}": "1" for k in ("missing", "frozen", "corrupted", "wrong_length")}
+    return {}
+
+
+@producer("golden")
+def _golden(sources: MetricSources) -> dict[str, str]:
+    return {"golden.max_deviation": "1"} if sources.has_golden else {}
+
+
+def available_metrics(sources: MetricSources) -> dict[str, str]:
+    """Every metric some producer computes for these sources, with its unit."""
+    out: dict[str, str] = {}
+    for produce in PRODUCERS.values():
+        out.update(produce(sources))
+    return out
 
 
 def metric_unit(name: str) -> str | None:
-    """The unit of a known metric, or None if the name is not one."""
-    if name in RUN_METRICS:
-        return RUN_METRICS[name]
+    """The unit of a metric name any producer may report (None for an unknown name)."""
+    for produce in PRODUCERS.values():
+        unit = produce(_EVERYTHING).get(name)
+        if unit is not None:
+            return unit
     match = _DETECTOR_METRIC.match(name)
-    if match and match["detector"] in DETECTORS and match["quantity"] in DETECTOR_METRICS:
-        return DETECTOR_METRICS[match["quantity"]]
+    if match:
+        return {**DETECTOR_METRICS, **FORCE_METRICS}.get(match["quantity"])
     return None
 
 
-def known_metric_names() -> list[str]:
-    return sorted(RUN_METRICS) + [f"{d}.{q}" for d in DETECTORS for q in DETECTOR_METRICS]
+_EVERYTHING = MetricSources(FORCE_DETECTORS, frozenset({"ObstacleMapEntry", "SensorFrameStatus"}), True, True, True,
+                            True)

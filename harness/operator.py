@@ -1,76 +1,77 @@
-"""The operator above the DUT: sends the plan's goal as CAN frames (ids and parameters fixed in the bus contract),
-the enable at the start, the e-stop frame every 100 ms, and trajectory setpoints at 100 Hz."""
+"""The operator above the DUT: sends the plan's goal as the contract's goal message (its parameters fill the
+message's signals by name, buscontract.goals), the enable at the start, the e-stop frame every 100 ms, tap mode
+beside a motion goal, and the setpoints of a streamed goal at its message's cycle."""
 from __future__ import annotations
 
 import can
 
 from buscontract.codec import codecs_for
-from buscontract.contract import GOAL_MESSAGES
 from buscontract.e2e import E2ESender
+from buscontract.goals import GoalMessage, goal_messages
 from harness.plan.schema import OperatorSection
 
-NS = 1_000_000_000
+NS_PER_S = 1_000_000_000
 ESTOP_CYCLE_NS = 100_000_000
-TRAJECTORY_CYCLE_NS = 10_000_000
 
 
 class OperatorNode:
-    def __init__(self, bus: can.BusABC, robot: str, goal: OperatorSection):
+    def __init__(self, bus: can.BusABC, contract: str, goal: OperatorSection):
         self.bus = bus
         self.goal = goal
-        self.codecs = codecs_for(robot)
-        self.messages = GOAL_MESSAGES[robot]
-        self._estop = E2ESender(self.codecs[self.messages["estop"]])
-        self._trajectory = E2ESender(self.codecs[self.messages["trajectory"]]) \
-            if goal.goal == "trajectory" else None
-        self.goal_at_ns = round(goal.at * NS)
+        self.goals = goal_messages(contract)
+        codecs = codecs_for(contract)
+        self._senders = {name: E2ESender(codecs[g.message.name]) for name, g in self.goals.items()}
+        self._frames = {name: self._frame_of(g, goal) for name, g in self.goals.items()
+                        if name in ("enable", goal.goal) and name != "estop" and not g.cyclic_ns}
+        if goal.tap is not None:
+            self._frames["tap"] = self._encode("tap", goal.tap)
+        self._stream = self.goals[goal.goal] if self.goals[goal.goal].cyclic_ns else None
+        self.goal_at_ns = round(goal.at * NS_PER_S)
         self._sent_goal = False
         self._stopped = False
 
-    def _send(self, message: str, data: bytes) -> None:
-        self.bus.send(can.Message(arbitration_id=self.codecs[message].frame_id, data=data, is_extended_id=False,
-                                  check=False))
+    def _frame_of(self, message: GoalMessage, goal: OperatorSection) -> bytes:
+        return self._encode(message.goal, goal.parameters if message.goal == goal.goal else {})
+
+    def _encode(self, goal: str, values) -> bytes:
+        physical = self.goals[goal].data_values(values)
+        sender = self._senders[goal]
+        return sender.encode(tuple(physical[name] for name in sender.data_signals))
+
+    def _send(self, goal: str, data: bytes) -> None:
+        self.bus.send(can.Message(arbitration_id=self.goals[goal].message.frame_id, data=data,
+                                  is_extended_id=False, check=False))
 
     def step(self, now_ns: int) -> None:
-        if now_ns == 0 and self.goal.enable:
-            self._send(self.messages["enable"], self.codecs[self.messages["enable"]].encode((1,)))
+        if now_ns == 0 and self.goal.enable and "enable" in self._frames:
+            self._send("enable", self._frames["enable"])
         if now_ns >= self.goal_at_ns and not self._sent_goal:
             self._sent_goal = True
             self._send_goal()
-        if now_ns % ESTOP_CYCLE_NS == 0:
-            self._send(self.messages["estop"], self._estop.encode((int(self._stopped),)))
-        if self._trajectory is not None and now_ns >= self.goal_at_ns and now_ns % TRAJECTORY_CYCLE_NS == 0:
-            self._send(self.messages["trajectory"], self._trajectory.encode(self._setpoint(now_ns / NS)))
+        if "estop" in self.goals and now_ns % ESTOP_CYCLE_NS == 0:
+            self._send("estop", self._senders["estop"].encode((int(self._stopped),)))
+        stream = self._stream
+        if stream is not None and now_ns >= self.goal_at_ns and now_ns % stream.cyclic_ns == 0:
+            self._send(stream.goal, self._senders[stream.goal].encode(self._setpoint(now_ns / NS_PER_S)))
 
     def _send_goal(self) -> None:
-        goal = self.goal
-        name = goal.goal
+        name = self.goal.goal
         if name == "estop":
             self._stopped = True
-            self._send(self.messages["estop"], self._estop.encode((1,)))
+            self._send("estop", self._senders["estop"].encode((1,)))
             return
-        if goal.tap is not None:
-            tap = goal.tap
-            self._send(self.messages["tap"], self.codecs[self.messages["tap"]].encode(
-                (1, tap.depth, tap.period, tap.count)))
-        if name in ("enable", "trajectory"):
-            return  # enable went out at t = 0; trajectory setpoints stream from now on
-        codec = self.codecs[self.messages[name]]
-        values = {
-            "hold": lambda: (*goal.theta,),
-            "move_to": lambda: (*goal.theta, goal.duration),
-            "circumnutation": lambda: (goal.bend, goal.period, int(goal.direction == "clockwise")),
-            "tap": lambda: (1, goal.depth, goal.period, goal.count or 0),
-        }[name]()
-        self._send(self.messages[name], codec.encode(values))
+        if "tap" in self._frames and name != "tap":
+            self._send("tap", self._frames["tap"])
+        if name != "enable" and name in self._frames:
+            self._send(name, self._frames[name])
 
-    def _setpoint(self, t_s: float) -> tuple[float, float]:
-        """Linear interpolation of the plan's [[t, theta_x, theta_y], ...] (held before and after)."""
+    def _setpoint(self, t_s: float) -> tuple[float, ...]:
+        """Linear interpolation of the plan's [[t, value, ...], ...] (held before and after)."""
         points = self.goal.setpoints
         if t_s <= points[0][0]:
-            return points[0][1], points[0][2]
-        for (t0, x0, y0), (t1, x1, y1) in zip(points, points[1:]):
-            if t_s < t1:
-                a = (t_s - t0) / (t1 - t0)
-                return x0 + a * (x1 - x0), y0 + a * (y1 - y0)
-        return points[-1][1], points[-1][2]
+            return tuple(points[0][1:])
+        for p0, p1 in zip(points, points[1:]):
+            if t_s < p1[0]:
+                a = (t_s - p0[0]) / (p1[0] - p0[0])
+                return tuple(v0 + a * (v1 - v0) for v0, v1 in zip(p0[1:], p1[1:]))
+        return tuple(points[-1][1:])

@@ -72,7 +72,7 @@ class PlanItem(pytest.Item):
         self.result = None
 
     def setup(self) -> None:
-        from harness.run_cli import write_outputs
+        from harness.outputs.sinks import write_outputs
         from harness.runner import RunOptions, run_plan
 
         if "slow" in self.keywords and not self.config.getoption("--run-slow"):
@@ -103,12 +103,12 @@ class PlanItem(pytest.Item):
 
 @pytest.fixture
 def plant():
-    """A factory for plant FMUs: `plant("Tendril", fmi_version=3)`, closed after the test."""
+    """A factory for plant FMUs by model identifier: `plant("<Model>", fmi_version=3)`, closed after the test."""
     from harness.plant import Plant, find_fmu
 
     made = []
 
-    def make(model: str = "Tendril", fmi_version: int = 3) -> Plant:
+    def make(model: str, fmi_version: int = 3) -> Plant:
         instance = Plant(find_fmu(model, fmi_version))
         made.append(instance)
         return instance
@@ -131,7 +131,7 @@ def can_bus():
 @pytest.fixture
 def dut(can_bus):
     """A factory for a DUT node on `can_bus`: `dut("module:Class", preset=None, config={...})`."""
-    from harness.runner import load_dut_class
+    from harness.dut_loader import load_dut_class
 
     def make(node: str, preset: str | None = None, config: dict | None = None):
         return load_dut_class(node)(can_bus.attach("dut"), None, preset, config or {})

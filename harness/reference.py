@@ -10,16 +10,17 @@ from typing import Any
 import can
 
 from buscontract.codec import codecs_for
+from buscontract.contract import ContractError
 from buscontract.e2e import E2EChecker, E2ESender
 from buscontract.events import ContactEvent, EventEncoder, detector_ids
 from buscontract.dutprocess import run_dut_process
 from buscontract.sync import Heartbeat, SyncConvention, receive_all
 
 MODES = ("level", "deviation", "rate")
-DEFAULTS: dict[str, Any] = {
-    "robot": "tendril", "message": "TendonTensions", "signal": "T_1", "mode": "deviation", "threshold": 1.0,
-    "detector": "lw", "refractory": 0.2, "command_message": "MotorCommand", "command": [0.0, 0.0, 0.0],
-}
+#: What the node must be told about the robot: its contract (a buscontract key: a packaged name or a .dbc path),
+#: the watched signal and the command it sends. The rest has defaults.
+REQUIRED = ("contract", "message", "signal", "detector", "command_message", "command")
+DEFAULTS: dict[str, Any] = {"mode": "deviation", "threshold": 1.0, "refractory": 0.2}
 
 
 class ConfigError(ValueError):
@@ -36,24 +37,31 @@ class ThresholdNode:
                  config: dict[str, Any] | None = None):
         self.bus = bus
         self.config = {**DEFAULTS, **(config or {})}
-        unknown = set(self.config) - set(DEFAULTS)
+        unknown = set(self.config) - set(DEFAULTS) - set(REQUIRED)
         if unknown:
             raise ConfigError(f"ThresholdNode: unknown config key(s) {', '.join(sorted(unknown))}")
+        missing = [key for key in REQUIRED if key not in self.config]
+        if missing:
+            raise ConfigError(f"ThresholdNode: config needs {', '.join(missing)}")
         cfg = self.config
-        codecs = codecs_for(cfg["robot"])
+        try:
+            codecs = codecs_for(cfg["contract"])
+        except ContractError as error:
+            raise ConfigError(f"ThresholdNode: config.contract: {error}") from None
         for key in ("message", "command_message"):
             if cfg[key] not in codecs:
-                raise ConfigError(f"ThresholdNode: config.{key} = {cfg[key]!r} is not in the {cfg['robot']} contract")
+                raise ConfigError(f"ThresholdNode: config.{key} = {cfg[key]!r} is not in the contract "
+                                  f"{cfg['contract']!r}")
         if cfg["mode"] not in MODES:
             raise ConfigError(f"ThresholdNode: config.mode = {cfg['mode']!r} is not one of {', '.join(MODES)}")
-        if cfg["detector"] not in detector_ids(cfg["robot"]):
+        if cfg["detector"] not in detector_ids(cfg["contract"]):
             raise ConfigError(f"ThresholdNode: config.detector = {cfg['detector']!r} is not a contract detector id")
         self.codec = codecs[cfg["message"]]
         self.signal_index = self.codec.index(cfg["signal"])
         self.checker = E2EChecker(self.codec)
         self.command = E2ESender(codecs[cfg["command_message"]])
-        self.events = EventEncoder(cfg["robot"])
-        self.sync = SyncConvention.for_robot(cfg["robot"])
+        self.events = EventEncoder(cfg["contract"])
+        self.sync = SyncConvention.for_robot(cfg["contract"])
         self.last_sync = None
         self.first: float | None = None
         self.previous: tuple[int, float] | None = None
@@ -107,9 +115,17 @@ class ThresholdNode:
         self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, check=False))
 
 
+def _contract(config: dict[str, Any]) -> str:
+    """The contract key the node is told to speak (config.contract); required, as the node requires it."""
+    if not isinstance(config.get("contract"), str):
+        raise ConfigError("ThresholdNode: config needs contract (a packaged contract name or a .dbc path)")
+    return config["contract"]
+
+
 def main(argv: list[str] | None = None) -> int:
     return run_dut_process("python -m harness.reference", __doc__,
-                           lambda stepper, args, config: ThresholdNode(stepper, config=config), argv=argv)
+                           lambda stepper, args, config: ThresholdNode(stepper, config=config), argv=argv,
+                           contract=_contract)
 
 
 if __name__ == "__main__":

@@ -12,11 +12,13 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from buscontract.contract import dbc_path
+from buscontract.contract import dbc_path, diag_signals
+from buscontract.events import detector_ids
 from harness import golden
+from harness.environment import obstacle_models
 from harness.measurements import Measurement, judge
-from harness.metrics import DETECTORS, metric_unit
-from harness.plan.loader import PLANT_MODELS, LoadedPlan
+from harness.metrics import metric_unit
+from harness.plan.loaded import LoadedPlan
 from harness.plant import PROJECT_ROOT, find_fmu
 from harness.scoring import score_all
 from harness.truth import truth_episodes
@@ -82,7 +84,7 @@ def _git_commit() -> str:
 
 
 def provenance(loaded: LoadedPlan, dut: dict[str, Any]) -> dict[str, Any]:
-    robot = loaded.plan.plan.plant
+    robot = loaded.robot
     versions = {"python": platform.python_version()}
     for package in VERSIONED:
         try:
@@ -90,8 +92,8 @@ def provenance(loaded: LoadedPlan, dut: dict[str, Any]) -> dict[str, Any]:
         except metadata.PackageNotFoundError:
             versions[package] = None
     return {"git": _git_commit(),
-            "fmu_sha256": _sha256(find_fmu(PLANT_MODELS[robot], loaded.plan.plant.fmi)),
-            "dbc_sha256": _sha256(dbc_path(robot)), "versions": versions,
+            "fmu_sha256": _sha256(find_fmu(robot.fmu, loaded.plan.plant.fmi)),
+            "dbc_sha256": _sha256(dbc_path(robot.contract)), "versions": versions,
             "dut_version": dut.get("version") or None}
 
 
@@ -101,13 +103,12 @@ def _scored_detectors(loaded: LoadedPlan, record) -> list[str]:
     expected = {e.metric.split(".")[0] for e in loaded.plan.expect}
     declared = set((getattr(record, "dut_info", None) or {}).get("thresholds", {}))
     detected = {d.detector for d in record.detections}
-    return [d for d in DETECTORS if d in expected | declared | detected]
+    return [d for d in detector_ids(loaded.robot.contract) if d in expected | declared | detected]
 
 
 def compute_metrics(loaded: LoadedPlan, record) -> tuple[dict[str, float], list[dict]]:
     plan = loaded.plan
-    section_length = plan.plant.params.get("s", 0.931) if plan.plan.plant == "tendril" else None
-    episodes = truth_episodes(record.traces, plan.plan.step, section_length) if record.traces else []
+    episodes = truth_episodes(record.traces, plan.plan.step, loaded.interface) if record.traces else []
     metrics, events = score_all(_scored_detectors(loaded, record), episodes, record.detections,
                                 record.step_count * plan.plan.step, plan.plan.window)
     metrics["truth.episodes"] = float(len(episodes))
@@ -121,20 +122,11 @@ def compute_metrics(loaded: LoadedPlan, record) -> tuple[dict[str, float], list[
 
 
 def _map_error(plan, entries: dict) -> float | None:
-    """Largest distance of an obstacle-map entry to the nearest wall the plan placed (fixed half-spaces)."""
-    from harness.environment import OBSTACLE_KINDS, TipTruth
-
+    """Largest distance of an obstacle-map entry to the nearest surface of an obstacle the plan placed."""
     if not entries or not plan.obstacle:
         return None
-    planes = []
-    for obstacle in plan.obstacle:
-        model = OBSTACLE_KINDS[obstacle.kind](obstacle, plan.plan.step)
-        planes += [(normal, offset) for normal, offset, _ in model.half_spaces(0.0, TipTruth())]
-    worst = 0.0
-    for entry in entries.values():
-        p = entry.position
-        worst = max(worst, min(abs(sum(n[i] * p[i] for i in range(3)) - d) for n, d in planes))
-    return worst
+    models = [m for m in obstacle_models(plan) if m.kind != "plate"]
+    return max(min(model.surface_distance(entry.position) for model in models) for entry in entries.values())
 
 
 def build_result(loaded: LoadedPlan, options, record, baseline=None) -> Result:
@@ -149,10 +141,16 @@ def build_result(loaded: LoadedPlan, options, record, baseline=None) -> Result:
     result = Result(plan.plan.name, loaded.path, loaded.sha256, verdict, reason,
                     plan.plan.seed if options.seed is None else options.seed, measurements, events, record.timing,
                     provenance(loaded, record.dut_info), dict(record.artifacts), list(plan.plan.tags),
-                    _golden_summary(plan, comparison), record.dut_info, plan.plan.step)
+                    _golden_summary(plan, comparison), _dut_summary(loaded, record), plan.plan.step)
     if baseline is not None:
         result.artifacts["baseline_traces"] = baseline.artifacts.get("traces", "")
     return result
+
+
+def _dut_summary(loaded: LoadedPlan, record) -> dict[str, Any]:
+    """What the record says of the DUT, and which trace column holds each detector's output (the report's)."""
+    columns = {d: f"diag.{signal}" for d, signal in diag_signals(loaded.robot.contract).items()}
+    return {**record.dut_info, "diag_columns": columns} if columns else dict(record.dut_info)
 
 
 def _golden_summary(plan, comparison) -> dict[str, Any] | None:

@@ -1,7 +1,7 @@
 """The rig's side of the bus for one run: either the in-process lockstep bus (each rig node its own endpoint, a
 monitor that sees everything, the `diag` channel beside it) or an external bus (the hub or a real interface)
-shared by all rig nodes through one connection, with frames recorded in virtual time and a wait for the DUT's
-heartbeat. The runner drives both the same way."""
+shared by all rig nodes through one connection, with frames recorded in virtual time, a join (the DUT process
+announces itself before SYNC 0) and a wait for the DUT's heartbeat. The runner drives both the same way."""
 from __future__ import annotations
 
 import time
@@ -11,7 +11,7 @@ from typing import Callable
 import can
 
 from buscontract.busspec import open_bus
-from buscontract.sync import SyncConvention
+from buscontract.sync import DutVersion, SyncConvention
 from harness.bus.direct import DirectChannel
 from harness.bus.faults import BuiltFaults
 from harness.bus.network import LockstepNetwork
@@ -20,8 +20,16 @@ from harness.bus.vtime import timestamp_of
 RIG_NODES = ("plant", "operator", "sync")
 
 
-class DutTimeout(RuntimeError):
-    """The DUT did not answer a SYNC with its heartbeat in time."""
+class DutError(RuntimeError):
+    """The external DUT cannot take part in the run (the reason names the bus)."""
+
+
+class DutTimeout(DutError):
+    """No DUT joined the bus in time, or the DUT did not answer a SYNC with its heartbeat in time."""
+
+
+class DutRefused(DutError):
+    """The DUT that joined speaks another major version of the bus contract."""
 
 
 class LockstepRig:
@@ -29,9 +37,10 @@ class LockstepRig:
 
     external = False
 
-    def __init__(self, bitrate: int, exact_stuffing: bool, faults: BuiltFaults, listeners: list, with_dut: bool):
-        self.network = LockstepNetwork(bitrate=bitrate, exact_stuffing=exact_stuffing, send_faults=faults.send,
-                                       wire_faults=faults.wire, floods=faults.floods)
+    def __init__(self, bitrate: int, data_bitrate: int | None, exact_stuffing: bool, faults: BuiltFaults,
+                 listeners: list, with_dut: bool):
+        self.network = LockstepNetwork(bitrate=bitrate, data_bitrate=data_bitrate, exact_stuffing=exact_stuffing,
+                                       send_faults=faults.send, wire_faults=faults.wire, floods=faults.floods)
         self.diag = DirectChannel(channel=2)
         for listener in listeners:
             self.network.listeners.append(listener)
@@ -82,20 +91,26 @@ class _SharedEndpoint(can.BusABC):
 
 class ExternalRig:
     """The rig on the hub or a real interface: one connection for all rig nodes; the DUT is another process (or
-    a real controller). Frames are logged at the virtual time the rig sends or receives them."""
+    a real controller). Frames are logged at the virtual time the rig sends or receives them. `contract` is the
+    contract key of the bus (a packaged contract's name or a main-bus DBC path)."""
 
     external = True
 
-    def __init__(self, spec: str, robot: str, listeners: list, heartbeat_timeout: float):
+    def __init__(self, spec: str, contract: str, listeners: list, heartbeat_timeout: float,
+                 join_timeout: float | None = None):
+        self.spec = spec
+        self.contract = contract
+        self.convention = SyncConvention.for_robot(contract)
         self.connection = open_bus(spec, "rig")
         self.listeners: list[Callable[[can.Message], None]] = list(listeners)
         self.timeout = heartbeat_timeout
+        self.join_timeout = heartbeat_timeout if join_timeout is None else join_timeout
         self.now_ns = 0
-        self.convention = SyncConvention.for_robot(robot)
         self.buses = {name: _SharedEndpoint(name, self) for name in RIG_NODES}
         self._observed: list[can.Message] = []
         self.dut_bus = self.dut_diag = None
         self.last_heartbeat: int | None = None
+        self.dut_version: DutVersion | None = None     # from the Version frame the DUT joined with
 
     def send(self, message: can.Message) -> None:
         self.connection.send(message)
@@ -113,7 +128,34 @@ class ExternalRig:
         self.buses["plant"].rx.append(message)
         self._observed.append(message)
         if message.arbitration_id == self.convention.heartbeat.frame_id and not message.is_error_frame:
-            self.last_heartbeat = self.convention.decode_heartbeat(bytes(message.data)).sync_counter
+            heartbeat = self.convention.decode_heartbeat(bytes(message.data))
+            if heartbeat.ready:   # a not-ready heartbeat is the DUT's announcement: it closes no step
+                self.last_heartbeat = heartbeat.sync_counter
+
+    def join(self) -> DutVersion:
+        """Before SYNC 0: wait for the DUT to announce itself (its Version frame, which a DUT process repeats until
+        its first SYNC) and check that it speaks this contract's major version; the DUT's version."""
+        version_id = self.convention.version.frame_id
+        deadline = time.monotonic() + self.join_timeout
+        while self.dut_version is None:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise DutTimeout(f"no DUT joined {self.spec} within {self.join_timeout:g} s (none announced its "
+                                 f"Version): start the DUT on that bus, before the rig or just after it, as "
+                                 f"`python -m <module of the plan's [dut] node> --bus {self.spec}` with the plan's "
+                                 f"`--preset NAME` and `--config JSON`, e.g. `python -m harness.reference --bus "
+                                 f"{self.spec} --config '{{\"contract\": …}}'`")
+            message = self.connection.recv(min(remaining, 0.05))
+            if message is None:
+                continue
+            self._route(message)
+            if message.arbitration_id == version_id and not message.is_error_frame:
+                self.dut_version = self.convention.decode_version(bytes(message.data))
+        ours, theirs = self.convention.contract_version, self.dut_version.contract
+        if theirs is not None and theirs[0] != ours[0]:
+            raise DutRefused(f"the DUT on {self.spec} speaks bus contract {theirs[0]}.{theirs[1]}, this rig's "
+                             f"contract {self.contract!r} is {ours[0]}.{ours[1]}: the major versions must match")
+        return self.dut_version
 
     def advance(self, t_ns: int) -> None:
         self.now_ns = t_ns
@@ -127,8 +169,8 @@ class ExternalRig:
         while self.last_heartbeat != counter:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                raise DutTimeout(f"the DUT did not echo SYNC counter {counter} within {self.timeout:g} s "
-                                 f"(t = {t_ns / 1e9:.3f} s)")
+                raise DutTimeout(f"the DUT on {self.spec} did not echo SYNC counter {counter} within "
+                                 f"{self.timeout:g} s (t = {t_ns / 1e9:.3f} s)")
             message = self.connection.recv(min(remaining, 0.05))
             if message is not None:
                 self._route(message)

@@ -12,10 +12,13 @@ from pathlib import Path
 from buscontract.busspec import BusOpenError, parse_bus_spec
 from harness.bus.faults import BusFaultError
 from harness.bus.mapping import MappingError
-from harness.plan.loader import LoadedPlan, PlanError, load_plan
+from harness.plan.loaded import LoadedPlan
+from harness.plan.loader import PlanError, load_plan
+from harness.outputs.sinks import write_outputs
 from harness.plan.schema import json_schema
 from harness.result import Result, read_result_json, write_result_json
-from harness.runner import DutLoadError, RunOptions, execute_plan, run_plan
+from harness.dut_loader import DutLoadError
+from harness.runner import RunOptions, execute_plan, run_plan
 from harness.sensors.kinds import SensorSpecError
 
 BAD_INPUT = (PlanError, DutLoadError, BusOpenError, BusFaultError, MappingError, SensorSpecError, ValueError)
@@ -47,21 +50,6 @@ def _options(args: argparse.Namespace) -> RunOptions:
         raise ValueError("--dut external needs a bus another process can join: --bus hub (or a real interface)")
     return RunOptions(bus=args.bus, seed=args.seed, dut=args.dut, out_dir=args.out,
                       heartbeat_timeout=args.heartbeat_timeout, progress=not args.no_progress)
-
-
-def write_outputs(result: Result, out_dir: Path) -> Path:
-    from harness.outputs.junit import write_junit
-    from harness.outputs.report import report_from_files
-
-    folder = out_dir / result.plan
-    write_result_json(result, folder / "result.json")
-    write_junit([result], folder / "junit.xml")
-    report = report_from_files(read_result_json(folder / "result.json"), result.golden, step=result.step)
-    (folder / "report.html").write_text(report)
-    result.artifacts.update({"result": str(folder / "result.json"), "junit": str(folder / "junit.xml"),
-                             "report": str(folder / "report.html")})
-    write_result_json(result, folder / "result.json")
-    return folder
 
 
 def summary_line(result: Result) -> str:

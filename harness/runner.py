@@ -11,34 +11,31 @@ A measurement taken at t_n acts on the plant from t_n+1: one sample of loop dela
 """
 from __future__ import annotations
 
-import importlib
 import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from buscontract.codec import codecs_for
-from buscontract.contract import dbc_path, load_database
+from buscontract.contract import load_database
 from buscontract.events import EventAssembler
 from buscontract.sync import SyncConvention, SyncSender
 from harness.bus.faults import BuiltFaults, build_bus_faults
-from harness.bus.mapping import load_mapping
 from harness.bus.plant_nodes import ActuatorReceiver, SensorPublisher
 from harness.bus.recorder import Recorder
+from harness.dut_loader import DutLoadError, load_dut_class
 from harness.environment import Environment
 from harness.operator import OperatorNode
-from harness.plan.loader import PLANT_MODELS, LoadedPlan
 from harness.plan.schema import Plan
 from harness.plant import FMUError, Plant, find_fmu
-from harness.rigbus import DutTimeout, ExternalRig, LockstepRig
-from harness.sensors.chain import SensorChain, SensorFault, load_sensor_spec
+from harness.rigbus import DutError, DutTimeout, ExternalRig, LockstepRig
+from harness.sensors.chain import SensorChain, SensorFault
 from harness.traces import DIAG_MESSAGE, TraceRecorder, diag_signals
-from harness.truth import truth_episodes
 
-NS = 1_000_000_000
+NS_PER_S = 1_000_000_000
 PROGRESS_AFTER_S = 5.0
 
 
@@ -71,28 +68,12 @@ class RunRecord:
     artifacts: dict[str, str] = field(default_factory=dict)
 
 
-class DutLoadError(ValueError):
-    """The plan's [dut] node cannot be imported or built (bad input: exit 2)."""
-
-
-def load_dut_class(path: str):
-    module_name, _, class_name = path.partition(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as error:
-        raise DutLoadError(f"dut.node: cannot import module {module_name!r}: {error}") from None
-    try:
-        return getattr(module, class_name)
-    except AttributeError:
-        raise DutLoadError(f"dut.node: module {module_name!r} has no {class_name!r}") from None
-
-
 def _sensor_faults(plan: Plan) -> list[SensorFault]:
     return [SensorFault(f.signal, f.kind, f.parameters, f.start, f.end, f.name) for f in plan.fault
             if f.signal is not None]
 
 
-def _bus_faults(plan: Plan, seed: int) -> BuiltFaults:
+def _bus_faults(plan: Plan, contract: str, seed: int) -> BuiltFaults:
     specs = []
     for fault in plan.fault:
         if fault.signal is not None:
@@ -102,24 +83,55 @@ def _bus_faults(plan: Plan, seed: int) -> BuiltFaults:
             if getattr(fault, key) is not None:
                 spec[key] = getattr(fault, key)
         specs.append(spec)
-    ids = {m.name: m.frame_id for m in load_database(plan.plan.plant).messages}
+    ids = {m.name: m.frame_id for m in load_database(contract).messages}
     return build_bus_faults(specs, ids, None, seed)
+
+
+class RunObserver(Protocol):
+    """Watches a run from outside (tests, benchmarks, tools): `built` once the rig stands, `stepped` at the end
+    of each step (DUT stepped, plant advanced to t_n+1), with the step's index and start time. Either may be left
+    out."""
+
+    def built(self, run: "Run") -> None: ...
+
+    def stepped(self, run: "Run", n: int, t_ns: int) -> None: ...
+
+
+class WhenBuilt:
+    """An observer that calls `function(run)` once the rig stands (benchmarks instrument the built parts)."""
+
+    def __init__(self, function) -> None:
+        self.function = function
+
+    def built(self, run: "Run") -> None:
+        self.function(run)
 
 
 class Run:
     """One run of one plan; `execute()` returns its RunRecord. Owns every resource and closes them."""
 
-    def __init__(self, loaded: LoadedPlan, options: RunOptions):
+    def __init__(self, loaded, options: RunOptions, observers: tuple = ()):
         self.loaded = loaded
         self.plan = loaded.plan
         self.options = options
+        self.observers = tuple(observers)
         self.seed = self.plan.plan.seed if options.seed is None else options.seed
-        self.robot = self.plan.plan.plant
-        self.h_ns = round(self.plan.plan.step * NS)
-        self.phase_ns = round(self.plan.plan.dut_phase * NS)
-        self.n_steps = round(self.plan.plan.duration * NS / self.h_ns)
+        self.robot = loaded.robot
+        self.contract = loaded.robot.contract
+        self.h_ns = round(self.plan.plan.step * NS_PER_S)
+        self.phase_ns = round(self.plan.plan.dut_phase * NS_PER_S)
+        self.n_steps = round(self.plan.plan.duration * NS_PER_S / self.h_ns)
         self.dut_mode = options.dut or self.plan.dut.node
         self.artifact_dir = Path(options.out_dir) / self._run_name() if options.out_dir else None
+        # Built by _build; a run that fails half-built still closes and records what it got to make.
+        self.plant: Plant | None = None
+        self.recorder: Recorder | None = None
+        self.rig: LockstepRig | ExternalRig | None = None
+        self.bus_faults: BuiltFaults | None = None
+        self.receiver: ActuatorReceiver | None = None
+        self.events = EventAssembler(self.contract)
+        self.dut = None
+        self.traces: TraceRecorder | None = None
 
     def _run_name(self) -> str:
         return self.plan.plan.name + ("-baseline" if self.options.baseline else "")
@@ -127,28 +139,32 @@ class Run:
     # --- build -----------------------------------------------------------------------------------------------
 
     def _build(self) -> None:
-        plan = self.plan
-        model = PLANT_MODELS[self.robot]
-        self.plant = Plant(find_fmu(model, plan.plant.fmi), instance_name=f"{model}-plant")
+        plan, robot = self.plan, self.robot
+        self.plant = Plant(find_fmu(robot.fmu, plan.plant.fmi), instance_name=f"{robot.fmu}-plant")
         self.parameters = dict(plan.plant.params)
         self.plant.set_parameters(self.parameters)
-        actuation = {"actuation": self.plant.get("actuation")} if "actuation" in self.plant.variables else {}
-        self.mapping = load_mapping(self.robot)
-        spec = load_sensor_spec(self.robot)
-        self.sensors = SensorChain(spec, _sensor_faults(plan), self.seed)
-        self.environment = Environment(plan, n_slots=6, include_contacts=not self.options.baseline)
+        self.mapping = robot.signal_mapping()
+        parameters = {name: self.plant.get(name) for name in self._mode_parameters()}
+        self.sensors = SensorChain(robot.sensor_spec(), _sensor_faults(plan), self.seed)
+        self.environment = Environment(plan, robot, self.loaded.interface, include_contacts=not self.options.baseline)
         actuator_inputs = sorted({v for m in self.mapping.actuators for v in m.signals.values()})
         self.plant.initialize(0.0)
         outputs = self.plant.names("output")
         self.binding = self.plant.bind(self.environment.input_names + actuator_inputs, outputs)
         self.sensor_sources = [self.binding.output_index[c] for c in self.sensors.channels]
-        self.env_sources = [self.binding.output_index[n] for n in self.environment.truth_names]
+        self.env_sources = [self.binding.output_index[n] for n in self.environment.reaction_names]
         self.truth_now = [0.0] * len(self.sensor_sources)
         self.measured = [0.0] * len(self.sensor_sources)
-        self._build_bus(actuation)
-        self.traces = TraceRecorder(self.n_steps + 1, outputs, self.sensors.channels, diag_signals(self.robot))
+        self._build_bus(parameters)
+        self.traces = TraceRecorder(self.n_steps + 1, outputs, self.sensors.channels, diag_signals(self.contract))
+        for observer in self.observers:
+            getattr(observer, "built", _ignore)(self)
 
-    def _build_bus(self, actuation: dict) -> None:
+    def _mode_parameters(self) -> list[str]:
+        """The plant parameters that pick the active command messages (the mapping's `when` keys)."""
+        return sorted({key for m in self.mapping.actuators for key in m.when})
+
+    def _build_bus(self, parameters: dict) -> None:
         self.recorder = None
         listeners = []
         if self.artifact_dir is not None:
@@ -156,23 +172,26 @@ class Run:
             self.recorder = Recorder(self.artifact_dir / "can.blf")
             listeners.append(self.recorder)
         if self.dut_mode == "external":
-            self.rig = ExternalRig(self.options.bus, self.robot, listeners, self.options.heartbeat_timeout)
+            self.rig = ExternalRig(self.options.bus, self.contract, listeners, self.options.heartbeat_timeout)
         else:
-            faults = _bus_faults(self.plan, self.seed)
+            faults = _bus_faults(self.plan, self.contract, self.seed)
             self.bus_faults = faults
-            self.rig = LockstepRig(self.plan.plan.bitrate, self.plan.plan.exact_stuffing, faults, listeners,
-                                   with_dut=self.dut_mode != "none")
+            section, bus = self.plan.plan, self.robot.bus
+            self.rig = LockstepRig(section.bitrate or bus.bitrate, section.data_bitrate or bus.data_bitrate,
+                                   section.exact_stuffing, faults, listeners, with_dut=self.dut_mode != "none")
         buses = self.rig.buses
         self.publisher = SensorPublisher(buses["plant"], self.mapping, self.sensors.channels, self.measured)
-        self.receiver = ActuatorReceiver(buses["plant"], self.mapping, actuation, self.binding.input_names,
+        self.receiver = ActuatorReceiver(buses["plant"], self.mapping, parameters, self.binding.input_names,
                                          self.binding.inputs, self.binding.output_names, self.binding.outputs)
-        self.operator = OperatorNode(buses["operator"], self.robot, self.plan.operator)
-        self.sync_convention = SyncConvention.for_robot(self.robot)
+        self.operator = OperatorNode(buses["operator"], self.contract, self.plan.operator)
+        self.sync_convention = SyncConvention.for_robot(self.contract)
         self.sync = SyncSender(self.sync_convention)
-        self.events = EventAssembler(self.robot)
-        self.diag_codec = codecs_for(self.robot, diag=True).get(DIAG_MESSAGE) if diag_signals(self.robot) else None
-        self.diag_row = [math.nan] * len(diag_signals(self.robot))
+        diag = diag_signals(self.contract)
+        self.diag_codec = codecs_for(self.contract, diag=True).get(DIAG_MESSAGE) if diag else None
+        self.diag_row = [math.nan] * len(diag)
         self.dut = self._build_dut()
+        if self.rig.external:
+            self.rig.join()   # the DUT process announces itself before SYNC 0; its Version is checked
 
     def _build_dut(self):
         if self.dut_mode in ("none", "external"):
@@ -197,7 +216,7 @@ class Run:
                 self._step(n)
                 step_times[n] = time.perf_counter() - t0
                 if bar is not None and n % 1000 == 999:
-                    bar.update(1000 * self.h_ns / NS)
+                    bar.update(1000 * self.h_ns / NS_PER_S)
             if bar is not None:
                 bar.close()
             self._record_row(self.n_steps, self.n_steps * self.h_ns, diag=False)
@@ -207,6 +226,8 @@ class Run:
             error = str(failure)
         except DutTimeout as failure:
             error = f"DUT timeout: {failure}"
+        except DutError as failure:
+            error = f"DUT refused: {failure}"
         except DutLoadError:
             raise
         except Exception as failure:  # a DUT that raises ends its run, never the campaign
@@ -233,19 +254,24 @@ class Run:
         for i, source in enumerate(self.sensor_sources):
             truth[i] = outputs[source]
         self.sensors.sample(t_ns, truth, self.measured)
-        sync, sync_frame = self.sync.frame(t_ns)
-        rig.buses["sync"].send(_frame(self.sync_convention.sync.frame_id, sync_frame))
         self.publisher.step(t_ns)
         self.operator.step(t_ns)
+        # SYNC last: on the lockstep bus every frame of t_n arbitrates by id (SYNC still goes first on the wire);
+        # over a hub or a real interface send order is delivery order, so SYNC closes the step's frames and a DUT
+        # process stepping on it sees step n's frames in step n, as the in-process DUT does
+        sync, sync_frame = self.sync.frame(t_ns)
+        rig.buses["sync"].send(_frame(self.sync_convention.sync.frame_id, sync_frame))
         rig.advance(t_ns + self.phase_ns)
         if self.dut is not None:
             self.dut.step(t_ns + self.phase_ns)
         rig.wait_for_heartbeat(sync.counter, t_ns + self.phase_ns)
         self._observe()
         self._record_row(n, t_ns, diag=True)
-        self.environment.write_inputs(t_ns / NS, self.binding.inputs)
-        self.binding.step(t_ns / NS, self.h_ns / NS)
+        self.environment.write_inputs(t_ns / NS_PER_S, self.binding.inputs)
+        self.binding.step(t_ns / NS_PER_S, self.h_ns / NS_PER_S)
         self.environment.observe([outputs[i] for i in self.env_sources])
+        for observer in self.observers:
+            getattr(observer, "stepped", _ignore)(self, n, t_ns)
 
     def _observe(self) -> None:
         diag_id = self.diag_codec.frame_id if self.diag_codec is not None else None
@@ -258,22 +284,21 @@ class Run:
                 self.events.feed(message.arbitration_id, bytes(message.data))
 
     def _record_row(self, n: int, t_ns: int, diag: bool) -> None:
-        self.traces.record(n, t_ns / NS, self.binding.outputs, self.measured, self.diag_row if diag else None)
+        self.traces.record(n, t_ns / NS_PER_S, self.binding.outputs, self.measured, self.diag_row if diag else None)
         self.diag_row = [math.nan] * len(self.diag_row)
 
     def _close(self) -> None:
         """Close whatever the build got to make (a run can fail half-built): bus, log, plant."""
-        for name in ("rig", "recorder", "plant"):
-            resource = getattr(self, name, None)
+        for resource in (self.rig, self.recorder, self.plant):
             if resource is not None:
                 resource.close()
 
     # --- the record ------------------------------------------------------------------------------------------
 
     def _record(self, error: str | None, wall: float, step_times: np.ndarray) -> RunRecord:
-        traces = self.traces.columns() if hasattr(self, "traces") else {}
+        traces = self.traces.columns() if self.traces is not None else {}
         steps_done = int(np.count_nonzero(step_times))
-        simulated = steps_done * self.h_ns / NS
+        simulated = steps_done * self.h_ns / NS_PER_S
         timing = {"wall_time": wall, "simulated_time": simulated,
                   "realtime_factor": simulated / wall if wall > 0 else math.nan,
                   "step_p50": float(np.percentile(step_times[:steps_done], 50)) if steps_done else math.nan,
@@ -286,31 +311,28 @@ class Run:
             artifacts = {"can_log": str(self.artifact_dir / "can.blf"),
                          "traces": str(self.artifact_dir / "traces.parquet")}
         return RunRecord(self.plan.plan.name, error, self.plan.plan.duration, steps_done, traces,
-                         self._detections(), dict(getattr(self, "events", EventAssembler(self.robot)).map),
+                         self._detections(), dict(self.events.map),
                          self._bus_stats(), {**self._safety(), **self._dut_reports()}, self._dut_info(), timing,
                          artifacts)
 
     def _detections(self):
         from harness.scoring import Detection
 
-        assembler = getattr(self, "events", None)
-        if assembler is None:
-            return []
-        return [Detection(e.time_ns / NS, e.detector, e.magnitude, e.direction) for e in assembler.events]
+        return [Detection(e.time_ns / NS_PER_S, e.detector, e.magnitude, e.direction) for e in self.events.events]
 
     def _bus_stats(self) -> dict[str, float]:
-        rig = getattr(self, "rig", None)
+        rig = self.rig
         if not isinstance(rig, LockstepRig):
             return {}
         stats = rig.network.stats
         mean, peak = stats.load(self.n_steps * self.h_ns)
-        faults = getattr(self, "bus_faults", None)
-        lost = sum(f.counts.get(k, 0) for f in (faults.all if faults else []) for k in ("dropped", "silenced"))
+        faults = self.bus_faults.all if self.bus_faults is not None else []
+        lost = sum(f.counts.get(k, 0) for f in faults for k in ("dropped", "silenced"))
         return {"bus.load_mean": mean, "bus.load_max": peak, "bus.error_frames": float(stats.error_frames),
                 "bus.frames_lost": float(lost), "bus.frames": float(stats.frames)}
 
     def _safety(self) -> dict[str, float]:
-        receiver = getattr(self, "receiver", None)
+        receiver = self.receiver
         if receiver is None:
             return {}
         return {"safety.command_timeouts": float(receiver.command_timeouts),
@@ -318,7 +340,7 @@ class Run:
 
     def _dut_reports(self) -> dict[str, float]:
         """The DUT's last SensorFrameStatus report on the bus (its own E2E verdicts), if it sent one."""
-        status = getattr(getattr(self, "events", None), "frame_status", None)
+        status = self.events.frame_status
         if status is None:
             return {}
         return {"dut.frames_missing": float(status.missing), "dut.frames_frozen": float(status.frozen),
@@ -330,10 +352,22 @@ class Run:
         info: dict[str, Any] = {"node": self.dut_mode, "preset": self.plan.dut.preset}
         if dut is not None:
             info["version"] = ".".join(str(v) for v in getattr(dut, "version", ()))
+            contract = getattr(dut, "contract_version", None)
+            if contract:
+                info["contract"] = ".".join(str(v) for v in contract)
             thresholds = getattr(dut, "thresholds", None)
             if thresholds:
                 info["thresholds"] = dict(thresholds)
+        announced = getattr(getattr(self, "rig", None), "dut_version", None)
+        if announced is not None:   # an external DUT: what its Version frame said when it joined
+            info["version"] = announced.software_text
+            if announced.contract_text is not None:
+                info["contract"] = announced.contract_text
         return info
+
+
+def _ignore(*args) -> None:
+    """An observer's missing callback."""
 
 
 def _frame(arbitration_id: int, data: bytes):
@@ -342,14 +376,17 @@ def _frame(arbitration_id: int, data: bytes):
     return can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=False, check=False)
 
 
-def execute_plan(loaded: LoadedPlan, options: RunOptions) -> RunRecord:
+def execute_plan(loaded, options: RunOptions) -> RunRecord:
     return Run(loaded, options).execute()
 
 
-def run_plan(loaded: LoadedPlan, options: RunOptions = RunOptions()):
+def run_plan(loaded, options: RunOptions = RunOptions()):
     """Run a plan (and its no-contact baseline when it asks for one), score it, write its outputs; the Result."""
     from harness.result import build_result
 
+    if loaded.plan.plan.baseline and (options.dut or loaded.plan.dut.node) == "external":
+        # an external DUT joins once: it could not be told to start again for the no-contact run
+        raise ValueError(f"{loaded.path}: plan.baseline: a baseline run needs an in-process DUT, not an external one")
     record = execute_plan(loaded, options)
     baseline = execute_plan(loaded, replace(options, baseline=True)) if loaded.plan.plan.baseline else None
     return build_result(loaded, options, record, baseline)

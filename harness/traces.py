@@ -10,23 +10,24 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from buscontract.codec import codecs_for
-from buscontract.contract import DIAG_SIGNALS
+from buscontract.contract import ContractError
 
-DIAG_MESSAGE = "DetectorOutputs"
-DETECTOR_DIAG = DIAG_SIGNALS
+DIAG_MESSAGE = "DetectorOutputs"     # the contract's per-sample diagnostics message on the diag channel
 
 
-def diag_signals(robot: str) -> list[str]:
+def diag_signals(contract: str) -> list[str]:
+    """The signals of the contract's diagnostics message (none without a diag DBC or that message)."""
     try:
-        return list(codecs_for(robot, diag=True)[DIAG_MESSAGE].signal_names)
-    except KeyError:
+        codecs = codecs_for(contract, diag=True)
+    except ContractError:
         return []
+    return list(codecs[DIAG_MESSAGE].signal_names) if DIAG_MESSAGE in codecs else []
 
 
-def trace_columns(variables: Mapping, channels: Sequence[str], robot: str = "tendril") -> list[str]:
+def trace_columns(variables: Mapping, channels: Sequence[str], contract: str) -> list[str]:
     outputs = [name for name, spec in variables.items() if spec.causality == "output"]
     return (["time"] + [f"truth.{n}" for n in outputs] + [f"measured.{c}" for c in channels]
-            + [f"diag.{s}" for s in diag_signals(robot)])
+            + [f"diag.{s}" for s in diag_signals(contract)])
 
 
 class TraceRecorder:
@@ -57,9 +58,6 @@ class TraceRecorder:
         out.update({f"measured.{name}": self.measured[:n, i] for i, name in enumerate(self.measured_names)})
         out.update({f"diag.{name}": self.diag[:n, i] for i, name in enumerate(self.diag_names)})
         return out
-
-    def write(self, path: str | Path) -> None:
-        write_table(self.columns(), path)
 
 
 def write_table(columns: Mapping[str, np.ndarray], path: str | Path) -> None:

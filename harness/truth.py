@@ -1,47 +1,48 @@
-"""Ground truth of a run from the plant's own outputs, never from the script: contact episodes (onset, end, peak,
-impulse, point, the direction the tip cannot feel) from the truth traces."""
+"""Ground truth of a run from the plant's own outputs (the rig-facing FMU interface, docs/fmu-interface.md), never
+from the script and never from kinematics of the rig's own: contact episodes with their onset, end, peak force,
+impulse, contact point and the direction the robot cannot feel there."""
 from __future__ import annotations
 
-import math
+import re
 
 import numpy as np
 
+from harness.plant_interface import XYZ, PlantInterface
 from harness.scoring import CONTACT_FORCE, Episode, episodes_from_mask
 
-
-def _tip(theta_x: float, theta_y: float, s: float) -> np.ndarray:
-    """Closed-form tip of a constant-curvature section (the rig's own, independent of the DUT's kinematics)."""
-    t2 = theta_x * theta_x + theta_y * theta_y
-    if t2 < 1e-8:
-        c1, s1 = 0.5 - t2 / 24, 1.0 - t2 / 6
-    else:
-        t = math.sqrt(t2)
-        c1, s1 = (1 - math.cos(t)) / t2, math.sin(t) / t
-    return s * np.array([theta_x * c1, theta_y * c1, s1])
+_SITE_FORCE = re.compile(r"^truth\.site_(\d+)_force_x$")
 
 
-def unobservable_direction(theta_x: float, theta_y: float, s: float, eps: float = 1e-6) -> tuple[float, ...]:
-    """n_c = J_θx × J_θy / |·| (MODELS.md §2): the tip-force direction an inextensible section cannot feel."""
-    jx = (_tip(theta_x + eps, theta_y, s) - _tip(theta_x - eps, theta_y, s)) / (2 * eps)
-    jy = (_tip(theta_x, theta_y + eps, s) - _tip(theta_x, theta_y - eps, s)) / (2 * eps)
-    normal = np.cross(jx, jy)
-    return tuple(normal / np.linalg.norm(normal))
+def _vectors(traces: dict[str, np.ndarray], site: int, quantity: str) -> np.ndarray:
+    return np.stack([traces[f"truth.site_{site}_{quantity}_{a}"] for a in XYZ], axis=1)
 
 
-def truth_episodes(traces: dict[str, np.ndarray], step: float, section_length: float | None) -> list[Episode]:
+def truth_episodes(traces: dict[str, np.ndarray], step: float, interface: PlantInterface) -> list[Episode]:
+    """Episodes of contact at any site (|force| > CONTACT_FORCE; DESIGN.md's merging). An episode's force, impulse,
+    point and unobservable direction are those of the site that carries the largest force at the episode's peak."""
     time = traces["time"]
-    force = np.stack([traces[f"truth.F_contact_{a}"] + traces[f"truth.F_external_{a}"] for a in "xyz"], axis=1)
-    magnitude = np.linalg.norm(force, axis=1)
+    sites = range(1, interface.sites + 1)
+    forces = np.stack([np.linalg.norm(_vectors(traces, j, "force"), axis=1) for j in sites], axis=1)
+    magnitude = forces.max(axis=1)
     episodes = []
     for first, last in episodes_from_mask(time, magnitude > CONTACT_FORCE, step):
-        stop = min(last + 2, len(time))
-        impulse = tuple(float(np.sum(traces[f"truth.impulse_{a}"][first:stop])) for a in "xyz")
         peak = first + int(np.argmax(magnitude[first:last + 1]))
-        point = tuple(float(traces[f"truth.tip_{a}"][peak]) for a in "xyz")
-        normal = None
-        if section_length is not None and "truth.theta_x" in traces:
-            normal = unobservable_direction(float(traces["truth.theta_x"][first]),
-                                            float(traces["truth.theta_y"][first]), section_length)
+        site = int(np.argmax(forces[peak])) + 1
+        stop = min(last + 2, len(time))
+        impulse = tuple(float(v) for v in _vectors(traces, site, "impulse")[first:stop].sum(axis=0))
+        point = tuple(float(v) for v in _vectors(traces, site, "point")[peak])
+        unobservable = None
+        if interface.unobservable[site - 1]:
+            unobservable = tuple(float(v) for v in _vectors(traces, site, "unobservable")[first])
         episodes.append(Episode(float(time[first]), float(time[last]), float(magnitude[peak]), impulse, point,
-                                normal))
+                                unobservable))
     return episodes
+
+
+def largest_site_force(traces: dict[str, np.ndarray]) -> np.ndarray:
+    """|force| of the site carrying the most, per row, with the sites found from the trace's own columns (the
+    report is rebuilt from the trace file alone)."""
+    sites = sorted(int(m[1]) for name in traces if (m := _SITE_FORCE.match(name)))
+    if not sites:
+        return np.zeros(len(traces["time"]))
+    return np.stack([np.linalg.norm(_vectors(traces, j, "force"), axis=1) for j in sites], axis=1).max(axis=1)

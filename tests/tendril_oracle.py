@@ -171,6 +171,17 @@ class Obstacle:
     v: tuple = (0.0, 0.0, 0.0)
     stiffness: float = 2000.0
     damping: float = 0.3
+    slot: int = 0               # its FMU slot k (obstacle_<k>_...); 0 = its place in the list
+
+
+@dataclass
+class Sphere:
+    c: tuple = (0.0, 0.0, 0.0)
+    radius: float = 0.0
+    v: tuple = (0.0, 0.0, 0.0)
+    stiffness: float = 2000.0
+    damping: float = 0.3
+    slot: int = 0               # its FMU slot k (sphere_<k>_...); 0 = its place in the list
 
 
 @dataclass
@@ -183,15 +194,19 @@ class Inputs:
     pulse_dir: tuple = (1.0, 0.0, 0.0)
     pulse_shape: float = 0.0
     obstacles: list = field(default_factory=list)   # list of Obstacle (up to 6)
+    spheres: list = field(default_factory=list)     # list of Sphere (up to 2)
 
     @classmethod
     def from_fmu_dict(cls, d: dict, base: "Inputs | None" = None) -> "Inputs":
-        """Build from FMU-style input names (u_cmd_1, obstacle_2_nx, ...), on top of `base`."""
+        """Build from FMU-style input names (u_cmd_1, pulse_1_peak, obstacle_2_nx, sphere_1_cx, ...), on top of
+        `base`."""
         inp = cls() if base is None else cls(
             u_cmd=list(base.u_cmd), T_cmd=list(base.T_cmd), pulse_onset=base.pulse_onset,
             pulse_duration=base.pulse_duration, pulse_peak=base.pulse_peak, pulse_dir=tuple(base.pulse_dir),
-            pulse_shape=base.pulse_shape, obstacles=[replace(o) for o in base.obstacles])
-        obst = {i: o for i, o in enumerate(inp.obstacles, start=1)}
+            pulse_shape=base.pulse_shape, obstacles=[replace(o) for o in base.obstacles],
+            spheres=[replace(o) for o in base.spheres])
+        obst = {o.slot or i: o for i, o in enumerate(inp.obstacles, start=1)}
+        spheres = {o.slot or i: o for i, o in enumerate(inp.spheres, start=1)}
         pdir = list(inp.pulse_dir)
         for k, val in d.items():
             val = float(val)
@@ -199,13 +214,21 @@ class Inputs:
                 inp.u_cmd[int(k[-1]) - 1] = val
             elif k.startswith("T_cmd_"):
                 inp.T_cmd[int(k[-1]) - 1] = val
-            elif k.startswith("pulse_dir_"):
+            elif k.startswith("pulse_1_dir_"):
                 pdir["xyz".index(k[-1])] = val
-            elif k.startswith("pulse_"):
-                setattr(inp, k, val)
+            elif k.startswith("pulse_1_"):
+                setattr(inp, "pulse_" + k[len("pulse_1_"):], val)
+            elif k.startswith("sphere_"):
+                _, idx, fld = k.split("_", 2)
+                o = spheres.setdefault(int(idx), Sphere(slot=int(idx)))
+                if fld in ("cx", "cy", "cz", "vx", "vy", "vz"):
+                    name = fld[0]
+                    vec = list(getattr(o, name)); vec["xyz".index(fld[1])] = val; setattr(o, name, tuple(vec))
+                else:
+                    setattr(o, fld, val)
             elif k.startswith("obstacle_"):
                 _, idx, fld = k.split("_", 2)
-                o = obst.setdefault(int(idx), Obstacle())
+                o = obst.setdefault(int(idx), Obstacle(slot=int(idx)))
                 if fld in ("nx", "ny", "nz"):
                     n = list(o.n); n["xyz".index(fld[1])] = val; o.n = tuple(n)
                 elif fld in ("vx", "vy", "vz"):
@@ -216,6 +239,7 @@ class Inputs:
                 raise KeyError(k)
         inp.pulse_dir = tuple(pdir)
         inp.obstacles = [obst[i] for i in sorted(obst)]
+        inp.spheres = [spheres[i] for i in sorted(spheres)]
         return inp
 
 
@@ -266,23 +290,42 @@ class TendrilOracle:
             out.append(max(0.0, P.k_t * e + P.c_t * de) if e > 0.0 else 0.0)
         return out
 
-    def contact_force(self, pos, vel, t, t_step, inp: Inputs):
+    def _hunt_crossley(self, delta, ddot, stiffness, damping):
+        return max(0.0, stiffness * delta ** self.p.contact_exponent * (1.0 + 1.5 * damping * ddot))
+
+    def contact_forces(self, pos, vel, t, t_step, inp: Inputs):
+        """(total obstacle force, flag, normal forces of inp.obstacles, of inp.spheres (in list order));
+        frictionless."""
         F = np.zeros(3)
-        flag = 0.0
+        planes, spheres = [], []
         for o in inp.obstacles:
             n = np.asarray(o.n, float)
-            if not np.any(n):
-                continue
-            vo = np.asarray(o.v, float)
-            d_t = o.d + float(n @ vo) * (t - t_step)
-            delta = d_t - float(n @ pos)
-            if delta <= 0.0:
-                continue
-            ddot = float(n @ (vo - vel))
-            Fn = max(0.0, o.stiffness * delta ** self.p.contact_exponent * (1.0 + 1.5 * o.damping * ddot))
-            if Fn > 0.0:
-                flag = 1.0
+            Fn = 0.0
+            if np.any(n):
+                n = n / np.linalg.norm(n)
+                vo = np.asarray(o.v, float)
+                delta = o.d + float(n @ vo) * (t - t_step) - float(n @ pos)
+                if delta > 0.0:
+                    Fn = self._hunt_crossley(delta, float(n @ (vo - vel)), o.stiffness, o.damping)
+            planes.append(Fn)
             F += Fn * n
+        for o in inp.spheres:
+            Fn = 0.0
+            if o.radius > 0.0:
+                vo = np.asarray(o.v, float)
+                r = np.asarray(pos, float) - (np.asarray(o.c, float) + vo * (t - t_step))
+                dist = float(np.linalg.norm(r))
+                delta = o.radius - dist
+                if delta > 0.0:
+                    n = r / dist
+                    Fn = self._hunt_crossley(delta, -float(n @ (np.asarray(vel) - vo)), o.stiffness, o.damping)
+                    F += Fn * n
+            spheres.append(Fn)
+        flag = 1.0 if any(f > 0.0 for f in planes + spheres) else 0.0
+        return F, flag, planes, spheres
+
+    def contact_force(self, pos, vel, t, t_step, inp: Inputs):
+        F, flag, _, _ = self.contact_forces(pos, vel, t, t_step, inp)
         return F, flag
 
     @staticmethod
@@ -312,7 +355,7 @@ class TendrilOracle:
         pos, J = self.tip(th)
         vel = J @ np.array(dth)
         Tn = self.tensions(th, dth, umot, inp)
-        Fc, flag = self.contact_force(pos, vel, t, t_step, inp)
+        Fc, flag, planes, spheres = self.contact_forces(pos, vel, t, t_step, inp)
         Fp = self.pulse_force(t, inp)
         F = Fc + Fp
         JtF = J.T @ F
@@ -324,7 +367,7 @@ class TendrilOracle:
         du = [(inp.u_cmd[i] - umot[i]) / P.tau_m for i in range(3)]
         dx = np.array([dth[0], dth[1], a0, a1, du[0], du[1], du[2], F[0], F[1], F[2]])
         if details:
-            return dx, dict(pos=pos, vel=vel, T=Tn, Fc=Fc, Fp=Fp, flag=flag, J=J)
+            return dx, dict(pos=pos, vel=vel, T=Tn, Fc=Fc, Fp=Fp, flag=flag, J=J, planes=planes, spheres=spheres)
         return dx
 
     # ---- integration ----------------------------------------------------------------------------------------------
@@ -372,9 +415,18 @@ class TendrilOracle:
             "tip_vx": det["vel"][0], "tip_vy": det["vel"][1], "tip_vz": det["vel"][2],
             "F_contact_x": det["Fc"][0], "F_contact_y": det["Fc"][1], "F_contact_z": det["Fc"][2],
             "F_external_x": det["Fp"][0], "F_external_y": det["Fp"][1], "F_external_z": det["Fp"][2],
-            "contact": det["flag"],
-            "impulse_x": x[7], "impulse_y": x[8], "impulse_z": x[9],
         }
+        # the one contact site, the tip (docs/fmu-interface.md): obstacle or pulse force acting
+        contact = 1.0 if det["flag"] or np.any(det["Fp"] != 0.0) else 0.0
+        normal = np.cross(det["J"][:, 0], det["J"][:, 1])
+        normal = normal / np.linalg.norm(normal)
+        out["site_1_contact"] = contact
+        for j, a in enumerate("xyz"):
+            out[f"site_1_ref_{a}"] = det["pos"][j]
+            out[f"site_1_force_{a}"] = det["Fc"][j] + det["Fp"][j]
+            out[f"site_1_point_{a}"] = det["pos"][j] if contact else 0.0
+            out[f"site_1_impulse_{a}"] = x[7 + j]
+            out[f"site_1_unobservable_{a}"] = normal[j]
         for i, (ux, uy) in enumerate(U_DIRS, start=1):
             out[f"L_{i}"] = P.s - P.R * (ux * th[0] + uy * th[1])
             out[f"T_{i}"] = det["T"][i - 1]

@@ -69,5 +69,5 @@ def test_a_missing_dbc_names_the_file(tmp_path):
 
 
 def test_a_bad_robot_name_is_refused():
-    with pytest.raises(ContractError, match="robot name"):
+    with pytest.raises(ContractError, match="packaged contract name"):
         load_database("../etc/passwd")

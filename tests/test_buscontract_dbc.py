@@ -7,7 +7,8 @@ import re
 import pytest
 
 from buscontract.codec import signal_layout
-from buscontract.contract import GOAL_MESSAGES, PRIORITY_CLASSES, dbc_attribute, load_database, priority_class
+from buscontract.contract import PRIORITY_CLASSES, dbc_attribute, diag_signals, load_database, priority_class
+from buscontract.goals import GoalError, goal_message_names, goal_messages
 from buscontract.frame_bits import bus_load, message_loads, worst_case_duration
 
 MAIN = load_database("tendril")
@@ -177,11 +178,34 @@ def test_detector_value_table_is_the_design_list():
 
 
 def test_every_goal_has_its_message():
-    goals = GOAL_MESSAGES["tendril"]
+    goals = goal_message_names("tendril")
     assert set(goals) == {"enable", "hold", "move_to", "circumnutation", "trajectory", "tap", "estop"}
     for goal, name in goals.items():
         message = MAIN.get_message_by_name(name)
         assert EXPECTED_CLASS[message.name] == ("estop_sync" if goal == "estop" else "goal")
+
+
+def test_goal_parameters_come_from_the_dbc_attributes():
+    goals = goal_messages("tendril")
+    assert {g: set(m.parameters) for g, m in goals.items()} == {
+        "estop": set(), "enable": set(), "hold": {"theta"}, "move_to": {"theta", "duration"},
+        "circumnutation": {"bend", "period", "direction"}, "trajectory": {"theta"},
+        "tap": {"depth", "period", "count"}}
+    tap = goals["tap"].data_values({"depth": 0.1, "period": 0.5})
+    assert tap == {"TapOn": 1.0, "TapDepth": 0.1, "TapPeriod": 0.5, "TapCount": 0.0}   # TapOn fixed, count default
+    assert goals["circumnutation"].data_values({"bend": 0.9, "period": 4.0, "direction": "clockwise"})[
+        "CircumnutationDirection"] == 1.0
+    assert goals["trajectory"].cyclic_ns == 10_000_000 and goals["hold"].cyclic_ns == 0
+    for values, message in (({"theta": [0.1]}, "takes 2 value"), ({"duration": 1.0, "theta": [0, 0]}, "no parameter"),
+                            ({}, "required"), ({"theta": [4.0, 0.0]}, "outside")):
+        with pytest.raises(GoalError, match=message):
+            goals["hold"].data_values(values)
+    with pytest.raises(GoalError, match="is not one of"):
+        goals["circumnutation"].data_values({"bend": 0.9, "period": 4.0, "direction": "sideways"})
+
+
+def test_diag_signals_come_from_the_dbc_attributes():
+    assert diag_signals("tendril") == {"lw": "Lw", "lvn_raw": "LvnRaw", "lvn": "Lvn", "dim": "Dim", "mo": "Mo"}
 
 
 def test_cycle_times_and_send_types():

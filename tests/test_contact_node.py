@@ -6,14 +6,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from harness.bus.recorder import read_log
-from harness.plan.loader import LoadedPlan, parse_plan
+from harness.plan.loaded import LoadedPlan
+from harness.plan.loader import load_plan_data
 from harness.runner import Run, RunOptions, run_plan
 
 QUIET_HOLD = {
@@ -24,7 +24,7 @@ QUIET_HOLD = {
 
 
 def plan(data: dict) -> LoadedPlan:
-    return LoadedPlan(parse_plan(data, "inline.toml"), "inline.toml", "0" * 64, "")
+    return load_plan_data(data, "inline.toml")
 
 
 def test_bad_sensor_frames_are_counted_reported_and_never_become_events(tmp_path):
@@ -114,13 +114,16 @@ def test_the_node_runs_as_its_own_process_on_the_hub(tmp_path):
     with Hub(port=0) as hub:
         dut = subprocess.Popen([sys.executable, "-m", "contact.continuum", "--bus", f"hub:127.0.0.1:{hub.port}",
                                 "--preset", "tuned-static", "--idle-timeout", "5"], stderr=subprocess.PIPE, text=True)
-        try:
-            time.sleep(0.5)
+        try:   # no sleep: the node announces itself until SYNC 0 and the rig waits for it (the join)
             result = run_plan(plan(data), RunOptions(bus=f"hub:127.0.0.1:{hub.port}", dut="external",
                                                      heartbeat_timeout=10.0))
         finally:
             assert dut.wait(timeout=30) == 0, dut.stderr.read()
     assert result.verdict == "pass", result.reason
+    from contact.continuum import CONTRACT_VERSION, VERSION
+
+    assert result.provenance["dut_version"] == ".".join(map(str, VERSION))
+    assert result.dut["contract"] == ".".join(map(str, CONTRACT_VERSION))
 
 
 def test_online_and_offline_agree_on_a_recorded_run():

@@ -10,7 +10,7 @@ from contact.events import event_onsets
 from contact.offline import run_offline
 from contact.presets import load_preset
 from contact.recorded import LogReadError, read_can_log
-from harness.plan.loader import LoadedPlan, parse_plan
+from harness.plan.loader import load_plan_data
 from harness.runner import Run, RunOptions
 
 HOLD = {
@@ -31,24 +31,22 @@ FAULTS = [{"message": "TendonLengths", "kind": "corrupt", "probability": 0.002, 
 
 def run(data: dict, out_dir):
     """Run an inline plan with its CAN log in out_dir; note what the node fed its detectors at every step."""
-    loaded = LoadedPlan(parse_plan(data, "inline.toml"), "inline.toml", "0" * 64, "")
-    runner = Run(loaded, RunOptions(out_dir=str(out_dir)))
+    loaded = load_plan_data(data, "inline.toml")
     fed: list = []
-    build = runner._build
 
-    def build_and_watch() -> None:
-        build()
-        bank = runner.dut.bank
-        update = bank.update
+    class BankWatcher:
+        def built(self, run: Run) -> None:
+            bank = run.dut.bank
+            update = bank.update
 
-        def watched(t_ns, lengths, tensions):
-            fed.append((t_ns, lengths, tensions))
-            update(t_ns, lengths, tensions)
+            def watched(t_ns, lengths, tensions):
+                fed.append((t_ns, lengths, tensions))
+                update(t_ns, lengths, tensions)
 
-        bank.update = watched
-        bank.skip = lambda t_ns: watched(t_ns, None, None)
+            bank.update = watched
+            bank.skip = lambda t_ns: watched(t_ns, None, None)
 
-    runner._build = build_and_watch
+    runner = Run(loaded, RunOptions(out_dir=str(out_dir)), observers=(BankWatcher(),))
     record = runner.execute()
     return runner, record, out_dir / data["plan"]["name"] / "can.blf", fed
 

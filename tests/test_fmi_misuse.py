@@ -120,8 +120,8 @@ def test_invalid_parameters_refuse_initialisation(raw):
 
 def test_non_finite_state_ends_the_run_with_an_error(raw):
     raw.set(raw.vr["T_cmd_1"], float("inf"))
-    raw.set(raw.vr["pulse_peak"], float("nan"))
-    raw.set(raw.vr["pulse_duration"], 0.01)
+    raw.set(raw.vr["pulse_1_peak"], float("nan"))
+    raw.set(raw.vr["pulse_1_duration"], 0.01)
     raw.initialize()
     assert raw.do_step(0.0, 1e-3) == ERROR
     assert raw.do_step(1e-3, 1e-3) == ERROR  # stays in the error state

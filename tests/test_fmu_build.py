@@ -58,11 +58,13 @@ def test_fmu_ships_sources_and_build_description(version, tendril_fmu, tendril_f
 
 
 def _swing(path: Path, steps: int = 1500) -> list[list[float]]:
-    outputs = ["theta_x", "theta_y", "tip_x", "tip_y", "tip_z", "T_1", "impulse_x", "F_contact_x"]
+    outputs = ["theta_x", "theta_y", "tip_x", "tip_y", "tip_z", "T_1", "site_1_impulse_x", "F_contact_x",
+               "sphere_1_force", "site_1_unobservable_x"]
     with Plant(path) as plant:
         plant.set_parameters({"theta_x_start": 0.8, "theta_y_start": -0.3, "g_x": 3.0})
-        plant.set_inputs({"u_cmd_1": 0.002, "pulse_onset": 0.2, "pulse_duration": 0.004, "pulse_peak": 0.6,
-                          "obstacle_1_nx": -1.0, "obstacle_1_d": -0.35})
+        plant.set_inputs({"u_cmd_1": 0.002, "pulse_1_onset": 0.2, "pulse_1_duration": 0.004, "pulse_1_peak": 0.6,
+                          "obstacle_1_nx": -1.0, "obstacle_1_d": -0.35,
+                          "sphere_1_cx": 0.0, "sphere_1_cy": 0.45, "sphere_1_cz": 0.6, "sphere_1_radius": 0.2})
         plant.initialize(0.0)
         binding = plant.bind([], outputs)
         trajectory = []
@@ -104,7 +106,8 @@ def test_readme_variable_table_matches_the_model_description(tendril_fmu):
             re.finditer(r"^\| `([^`]+)` \| (\w+) \| ([^|]+?) \|", readme, flags=re.MULTILINE)}
     expected = {}
     for v in read_model_description(str(tendril_fmu)).modelVariables:
-        if v.name == "time" or re.match(r"obstacle_[2-6]_", v.name):
+        if v.name == "time" or re.match(r"(obstacle|sphere)_([2-9]|\d\d)_", v.name):
             continue
-        expected[v.name.replace("obstacle_1_", "obstacle_<k>_")] = (v.causality, v.unit or "1")
+        name = v.name.replace("obstacle_1_", "obstacle_<k>_").replace("sphere_1_", "sphere_<k>_")
+        expected[name] = (v.causality, v.unit or "1")
     assert {name: rows.get(name) for name in expected} == expected

@@ -3,6 +3,7 @@ disconnects and slow readers, loopback-only binding, and the frame_filter / list
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import logging
 import os
@@ -14,6 +15,7 @@ import socket
 import struct
 import subprocess
 import sys
+import termios
 import threading
 import time
 import tty
@@ -29,49 +31,63 @@ PYTHON = sys.executable
 TIMEOUT = 30.0
 
 # A stock-socketcand peer in its own process: prints "ready" once connected, waits for a line on stdin, then sends
-# COUNT frames with id TX (sequence number in the payload) while receiving EXPECT frames with id RX; prints JSON.
+# COUNT frames with id TX (sequence number in the payload; with HALVES it prints "half" halfway and waits for another
+# line) and prints "sent", while receiving frames until the test's end marker (id END, sent once the hub has
+# broadcast everything else, so nothing is still in flight): EXPECT frames with id RX, the rest counted as "other".
+END = 0x7FE
 PEER = r"""
 import json, logging, struct, sys, threading, time
 import can
 logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
-port, tx_id, rx_id, count, expect, pace = (int(sys.argv[1]), int(sys.argv[2], 16), int(sys.argv[3], 16),
-                                           int(sys.argv[4]), int(sys.argv[5]), float(sys.argv[6]))
+port, tx_id, rx_id, count, expect, halves = (int(sys.argv[1]), int(sys.argv[2], 16), int(sys.argv[3], 16),
+                                             int(sys.argv[4]), int(sys.argv[5]), sys.argv[6] == "1")
+END = 0x7FE
 
 def payload(seq):
     return struct.pack(">I", seq) + bytes((seq * 7 + k) & 0xFF for k in range(seq % 5))
 
 bus = can.Bus(interface="socketcand", host="127.0.0.1", port=port, channel="can0")
-result = {"received": 0, "bad": None, "other": 0}
+result = {"received": 0, "bad": None, "other": 0, "end": False}
 
 def receive():
-    deadline = time.monotonic() + 40
-    while result["received"] < expect and time.monotonic() < deadline:
+    deadline = time.monotonic() + 60
+    while not result["end"] and time.monotonic() < deadline:
         m = bus.recv(0.5)
         if m is None:
             continue
-        if m.arbitration_id != rx_id:
+        if m.arbitration_id == END:
+            result["end"] = True
+        elif m.arbitration_id != rx_id:
             result["other"] += 1
-            continue
-        seq = result["received"]
-        if bytes(m.data) != payload(seq) or m.is_extended_id != (rx_id > 0x7FF):
-            result["bad"] = result["bad"] or [seq, m.data.hex(), m.is_extended_id]
-        result["received"] += 1
-    time.sleep(0.2)                  # anything unexpected still in flight is counted as "other"
-    while (m := bus.recv(0.05)) is not None:
-        result["other"] += 1
+        else:
+            seq = result["received"]
+            if seq >= expect or bytes(m.data) != payload(seq) or m.is_extended_id != (rx_id > 0x7FF):
+                result["bad"] = result["bad"] or [seq, m.data.hex(), m.is_extended_id]
+            result["received"] += 1
 
 print("ready", flush=True)
 sys.stdin.readline()
 rx = threading.Thread(target=receive)
 rx.start()
+first = count // 2 if halves else count
 for seq in range(count):
+    if seq == first and halves:
+        print("half", flush=True)
+        sys.stdin.readline()
     bus.send(can.Message(arbitration_id=tx_id, is_extended_id=tx_id > 0x7FF, data=payload(seq)))
-    if pace and seq % 500 == 499:
-        time.sleep(pace)
-rx.join(45)
+print("sent", flush=True)
+rx.join(65)
 print(json.dumps(result), flush=True)
 bus.shutdown()
 """
+
+
+def wait_for(condition, timeout: float = TIMEOUT, what: str = "the condition") -> None:
+    """Poll `condition` until it holds; AssertionError after `timeout` (never waits forever)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out after {timeout} s waiting for {what}"
+        time.sleep(0.002)
 
 
 def payload(seq: int) -> bytes:
@@ -106,8 +122,8 @@ class Children:
         self.procs.append(proc)
         return proc
 
-    def peer(self, port: int, tx: int, rx: int, count: int, expect: int, pace: float = 0.0) -> subprocess.Popen:
-        return self.spawn("-c", PEER, str(port), f"{tx:X}", f"{rx:X}", str(count), str(expect), str(pace))
+    def peer(self, port: int, tx: int, rx: int, count: int, expect: int, halves: bool = False) -> subprocess.Popen:
+        return self.spawn("-c", PEER, str(port), f"{tx:X}", f"{rx:X}", str(count), str(expect), str(int(halves)))
 
     def close(self) -> None:
         for proc in self.procs:
@@ -244,48 +260,66 @@ def stop_hub_process(proc: subprocess.Popen, sig: int) -> str:
     return proc.stderr.read()
 
 
-def start_peers(children: Children, port: int, count: int, pace: float = 0.0):
-    a = children.peer(port, tx=0x100, rx=0x18FF0001, count=count, expect=count, pace=pace)
-    b = children.peer(port, tx=0x18FF0001, rx=0x100, count=count, expect=count, pace=pace)
+def start_peers(children: Children, port: int, count: int, halves: bool = False):
+    a = children.peer(port, tx=0x100, rx=0x18FF0001, count=count, expect=count, halves=halves)
+    b = children.peer(port, tx=0x18FF0001, rx=0x100, count=count, expect=count, halves=halves)
     for proc in (a, b):
         assert readline(proc).strip() == "ready"
     return a, b
+
+
+def go(*procs: subprocess.Popen, until: str = "sent") -> None:
+    """Let the peers go on and wait until each printed `until`."""
+    for proc in procs:
+        proc.stdin.write("go\n")
+        proc.stdin.flush()
+    for proc in procs:
+        assert readline(proc).strip() == until
+
+
+def end_stream(hub: Hub, broadcast: int) -> None:
+    """Once the hub has broadcast `broadcast` frames, send the peers' end marker after them."""
+    wait_for(lambda: hub.stats()["broadcast"] >= broadcast, what=f"{broadcast} frames broadcast")
+    marker = RawClient(hub.port)
+    marker.sock.sendall(b"< send %03X 0 >" % END)
+    wait_for(lambda: hub.stats()["broadcast"] >= broadcast + 1, what="the end marker")
+    marker.close()
 
 
 # --- two processes ----------------------------------------------------------------------------------------------
 def test_two_processes_exchange_10000_frames_each_way_in_order(hub, children):
     count = 10_000
     a, b = start_peers(children, hub.port, count)
-    for proc in (a, b):
-        proc.stdin.write("go\n")
-        proc.stdin.flush()
+    go(a, b)
+    end_stream(hub, 2 * count)
     ra, rb = finish(a), finish(b)
-    assert ra == {"received": count, "bad": None, "other": 0}
-    assert rb == {"received": count, "bad": None, "other": 0}
+    assert ra == {"received": count, "bad": None, "other": 0, "end": True}
+    assert rb == {"received": count, "bad": None, "other": 0, "end": True}
     stats = hub.stats()
-    assert stats["received"] == stats["broadcast"] == 2 * count
+    assert stats["received"] == stats["broadcast"] == 2 * count + 1
     assert stats["dropped"] == 0
-    assert sorted(c["received"] for c in stats["clients"].values()) == [count, count]
+    assert stats["clients"]["sc1"]["received"] == stats["clients"]["sc2"]["received"] == count
 
 
 def test_a_client_leaving_mid_stream_does_not_disturb_the_others(hub, children):
     count = 10_000
-    a, b = start_peers(children, hub.port, count, pace=0.01)
+    a, b = start_peers(children, hub.port, count, halves=True)
     c = RawClient(hub.port)
-    for proc in (a, b):
-        proc.stdin.write("go\n")
-        proc.stdin.flush()
+    go(a, b, until="half")                   # each peer sent half its frames and waits
     for i in range(100):
         c.sock.sendall(b"< send 300 2 %x 0 >" % i)
     c.elements(500)                          # it is in the middle of the stream
+    wait_for(lambda: hub.stats()["clients"]["sc3"]["received"] == 100, what="the client's 100 frames")
     c.sock.sendall(b"< send 300 2 1 ")       # half a command, then a reset
     c.sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
     c.close()
-    received_when_left = hub.stats()["received"]
-    assert received_when_left < 2 * count + 100, "the client left after the stream had ended"
+    wait_for(lambda: not hub.stats()["clients"]["sc3"]["connected"], what="the hub to notice the reset")
+    assert hub.stats()["received"] <= count + 100, "the second halves were sent before the client left"
+    go(a, b)                                 # the second halves, after the client left
+    end_stream(hub, 2 * count + 100)
     ra, rb = finish(a), finish(b)
-    assert ra == {"received": count, "bad": None, "other": 100}
-    assert rb == {"received": count, "bad": None, "other": 100}
+    assert ra == {"received": count, "bad": None, "other": 100, "end": True}
+    assert rb == {"received": count, "bad": None, "other": 100, "end": True}
     clients = hub.stats()["clients"]
     assert clients["sc3"]["received"] == 100 and clients["sc3"]["rejected"] == 0
     assert clients["sc1"]["dropped"] == clients["sc2"]["dropped"] == 0
@@ -312,7 +346,7 @@ def test_a_client_that_stops_reading_loses_only_its_own_frames():
 
 # --- the socketcand wire ----------------------------------------------------------------------------------------
 def test_socketcand_wire_format(hub):
-    a, b = RawClient(hub.port, "vcan0"), RawClient(hub.port, "anything")
+    a, b = RawClient(hub.port, "vcan0"), RawClient(hub.port, "vcan0")
     a.sock.sendall(b"< send 123 2 1 f1 >< send 1AAAAAAA 0 >< send 7FF 8 0 1 2 3 4 5 6 ff >< echo >")
     assert a.elements(1) == [b"< echo >"]
     frames = b.elements(3)
@@ -329,7 +363,7 @@ def test_socketcand_wire_format(hub):
 
 
 def test_stock_client_handshake_and_frames_in_process(hub):
-    a, b = stock_bus(hub.port, "can0"), stock_bus(hub.port, "vcan7")
+    a, b = stock_bus(hub.port, "vcan7"), stock_bus(hub.port, "vcan7")
     try:
         sent = [can.Message(arbitration_id=0x1F, is_extended_id=False, data=b""),
                 can.Message(arbitration_id=0x12345, is_extended_id=True, data=bytes(range(8)))]
@@ -344,23 +378,24 @@ def test_stock_client_handshake_and_frames_in_process(hub):
 
 
 def test_frames_never_share_a_read_with_the_handshake_ok():
-    with Hub(handshake_grace=0.5) as hub:
+    with Hub(handshake_grace=3.0) as hub:
         sender = RawClient(hub.port)
         late = socket.create_connection(("127.0.0.1", hub.port), timeout=TIMEOUT)
         assert late.recv(256) == b"< hi >"
         late.sendall(b"< open can0 >")
         assert late.recv(256) == b"< ok >"
         late.sendall(b"< rawmode >")
-        time.sleep(0.05)                                 # the rawmode request has been answered by now
+        assert select.select([late], [], [], TIMEOUT)[0]    # the rawmode request has been answered
         sender.sock.sendall(b"< send 123 1 aa >")
-        time.sleep(0.05)                                 # the frame reached the hub before the client reads
+        wait_for(lambda: (s := hub.stats()["clients"]["sc2"])["forwarded"] == 1 and s["buffered"] > 0,
+                 what="the frame to be queued (and held) for the late client")
         assert late.recv(256) == b"< ok >"               # alone in its read, as the stock client demands
         t0 = time.monotonic()
         late.sendall(b"< echo >")                        # speaking again ends the hold at once
         got = b""
         while got.count(b">") < 2:
             got += late.recv(256)
-        assert time.monotonic() - t0 < 0.4
+        assert time.monotonic() - t0 < 2.0               # well before the 3 s grace
         frame, echo = (e[e.index(b"<"):] + b">" for e in got.split(b">")[:2])
         assert parsed(frame) == ("frame", "123", "AA") and echo == b"< echo >"
         late.close()
@@ -406,9 +441,8 @@ class Pty:
         self.fd = os.open(path, os.O_RDWR | os.O_NOCTTY)
         tty.setraw(self.fd)
 
-    def ask(self, command: bytes, replies: int = 1, settle: float = 0.0) -> bytes:
+    def ask(self, command: bytes, replies: int = 1) -> bytes:
         os.write(self.fd, command)
-        time.sleep(settle)
         out = b""
         deadline = time.monotonic() + 5
         while out.count(b"\r") + out.count(b"\a") < replies:
@@ -416,6 +450,10 @@ class Pty:
             assert ready, f"no reply to {command!r}; got {out!r}"
             out += os.read(self.fd, 4096)
         return out
+
+    def waiting(self) -> int:
+        """Bytes the terminal holds for us (FIONREAD)."""
+        return struct.unpack("i", fcntl.ioctl(self.fd, termios.FIONREAD, b"\0\0\0\0"))[0]
 
     def close(self) -> None:
         os.close(self.fd)
@@ -461,11 +499,11 @@ def test_slcan_frames_to_the_pty_and_close_discards_stale_frames():
             sc.sock.sendall(b"< send 123 2 1 f1 >< send 1ABCDEF0 0 >")
             assert pty.ask(b"", replies=2) == b"t123201F1\rT1ABCDEF00\r"
             sc.sock.sendall(b"< send 7 1 ff >")                 # left unread by a client that "vanished"
-            deadline = time.monotonic() + 5
-            while hub.stats()["clients"]["slcan1"]["forwarded"] < 3 and time.monotonic() < deadline:
-                time.sleep(0.01)
-            time.sleep(0.05)
-            assert pty.ask(b"C\r", settle=0.2) == b"\r"         # the next client starts clean
+            wait_for(lambda: (s := hub.stats()["clients"]["slcan1"])["forwarded"] == 3 and s["buffered"] == 0,
+                     what="the stale frame to reach the terminal")
+            os.write(pty.fd, b"C\r")
+            wait_for(lambda: pty.waiting() == 1, what="the stale line to be flushed and C answered")
+            assert pty.ask(b"") == b"\r"                          # the next client starts clean
             assert pty.ask(b"Z1\r") == b"\r"
             assert pty.ask(b"O\r") == b"\r"
             sc.sock.sendall(b"< send 7 1 ff >")
@@ -573,9 +611,7 @@ def test_blf_writer_records_every_broadcast_frame(tmp_path):
     with Hub(listeners=[writer]) as hub:
         a = RawClient(hub.port)
         a.sock.sendall(b"".join(b"< send 1%02X 2 %x 0 >" % (i, i) for i in range(100)))
-        deadline = time.monotonic() + 5
-        while hub.stats()["broadcast"] < 100 and time.monotonic() < deadline:
-            time.sleep(0.01)
+        wait_for(lambda: hub.stats()["broadcast"] == 100, what="100 frames broadcast")
         a.close()
     writer.stop()
     back = list(can.BLFReader(path))

@@ -29,6 +29,7 @@ direction = [1.0, 0.0, 0.0]
 
 [dut]
 node = "harness.reference:ThresholdNode"
+config = { contract = "tendril", message = "TendonTensions", signal = "T_1", detector = "lw", command_message = "MotorCommand", command = [0.0, 0.0, 0.0] }
 
 [[expect]]
 metric = "lw.recall"
@@ -57,9 +58,22 @@ CASES = [
     ("unknown impact profile", ("peak_force = 0.4", 'peak_force = 0.4\nprofile = "triangle"'), "impact[0].profile"),
     ("unknown impact kind", ("t = 1.0", 't = 1.0\nkind = "hammer"'), "impact[0]"),
     ("unknown obstacle kind", ("[dut]", '[[obstacle]]\nkind = "cone"\n\n[dut]'), "obstacle[0]"),
-    ("sphere on the tendril", ("[dut]", '[[obstacle]]\nkind = "sphere"\ncenter = [0.0, 0.0, 1.0]\nradius = 0.1\n'
-                                       '\n[dut]'), "obstacle[0].kind"),
-    ("object on the tendril", ("[dut]", '[[object]]\nmaterial = "wood"\n\n[dut]'), "object[0]"),
+    ("more spheres than the plant has slots", ("[dut]", 3 * '[[obstacle]]\nkind = "sphere"\ncenter = [0.0, 0.0, 1.0]\nradius = 0.1\n' + '\n[dut]'), "obstacle"),
+    ("unknown obstacle kind", ("[dut]", '[[obstacle]]\nkind = "cone"\n\n[dut]'), "obstacle[0]"),
+    ("unknown material", ("[dut]", '[[obstacle]]\nkind = "sphere"\ncenter = [0.0, 0.0, 1.0]\nradius = 0.1\nmaterial = "cheese"\n\n[dut]'), "obstacle[0]"),
+    ("material and stiffness both", ("[dut]", '[[obstacle]]\nkind = "sphere"\ncenter = [0.0, 0.0, 1.0]\nradius = 0.1\nmaterial = "wood"\nstiffness = 10.0\n\n[dut]'),
+     "obstacle[0]"),
+    ("the retired [[object]] table", ("[dut]", '[[object]]\nmaterial = "wood"\n\n[dut]'), "object"),
+    ("a pulse at a site the robot lacks", ("direction = [1.0, 0.0, 0.0]", 'direction = [1.0, 0.0, 0.0]\n'
+                                           'where = "elbow"'), "impact[0].where"),
+    ("a goal the robot's contract lacks", ('goal = "hold"', 'goal = "surface_follow"'), "operator.goal"),
+    ("a goal vector of the wrong length", ('theta = [0.0, 0.0]', 'theta = [0.0]'), "operator"),
+    ("a goal parameter the message lacks", ('theta = [0.0, 0.0]', 'theta = [0.0, 0.0]\nspeed = 2.0'), "operator"),
+    ("a goal value outside its DBC range", ('theta = [0.0, 0.0]', 'theta = [9.0, 0.0]'), "operator"),
+    ("a metric nobody produces yet", ('metric = "lw.recall"', 'metric = "stiffness.estimate"'),
+     "expect[0].metric"),
+    ("a detector metric without a DUT", ('node = "harness.reference:ThresholdNode"', 'node = "none"'),
+     "expect[0].metric"),
     ("unknown FMU parameter", ("[operator]", "[plant]\nparams = { EJ = 0.1 }\n\n[operator]"), "plant.params.EJ"),
     ("setting an FMU input as a parameter", ("[operator]", "[plant]\nparams = { u_cmd_1 = 0.1 }\n\n[operator]"),
      "plant.params.u_cmd_1"),

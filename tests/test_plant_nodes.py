@@ -11,7 +11,8 @@ import pytest
 from buscontract.codec import codecs_for
 from buscontract.contract import load_database
 from buscontract.e2e import E2ESender
-from harness.bus.mapping import MappingError, load_mapping, parse_mapping
+from harness.robot import find_robot
+from harness.bus.mapping import MappingError, parse_mapping
 from harness.bus.network import LockstepNetwork
 from harness.bus.plant_nodes import ActuatorReceiver, SensorPublisher
 
@@ -31,7 +32,7 @@ def rig():
 def test_sensor_frames_at_their_cycles_decode_with_cantools(rig):
     network, plant_bus, dut_bus = rig
     values = [1e-3, -2.5e-4, -7.5e-4, 10.0, 5.0, 5.0, 2e-3, -1e-3, -1e-3]
-    publisher = SensorPublisher(plant_bus, load_mapping("tendril"), CHANNELS, values)
+    publisher = SensorPublisher(plant_bus, find_robot("tendril").signal_mapping(), CHANNELS, values)
     frames = []
     for step in range(30):
         network.advance(step * MS)
@@ -56,7 +57,7 @@ def test_sensor_frames_at_their_cycles_decode_with_cantools(rig):
 def test_dropout_sends_the_not_available_value_with_valid_e2e(rig):
     network, plant_bus, dut_bus = rig
     values = [1e-3, math.nan, -7.5e-4, 10.0, 5.0, 5.0, 0.0, 0.0, 0.0]
-    publisher = SensorPublisher(plant_bus, load_mapping("tendril"), CHANNELS, values)
+    publisher = SensorPublisher(plant_bus, find_robot("tendril").signal_mapping(), CHANNELS, values)
     publisher.step(0)
     network.advance(MS)
     lengths = next(m for m in dut_bus.drain() if m.arbitration_id == 0x200)
@@ -75,7 +76,7 @@ def make_receiver(dut_bus_name, network, actuation=0.0):
     inputs = [0.0] * len(INPUTS)
     outputs = [0.004, -0.002, -0.002, 9.0, 6.0, 6.0]
     plant_bus = network.attach(dut_bus_name)
-    receiver = ActuatorReceiver(plant_bus, load_mapping("tendril"), {"actuation": actuation}, INPUTS, inputs,
+    receiver = ActuatorReceiver(plant_bus, find_robot("tendril").signal_mapping(), {"actuation": actuation}, INPUTS, inputs,
                                 OUTPUTS, outputs)
     return receiver, inputs, outputs
 
@@ -156,7 +157,7 @@ BASE = {"robot": "tendril",
 ])
 def test_mapping_errors_name_the_key(change, fragment):
     with pytest.raises(MappingError) as error:
-        parse_mapping({**BASE, **change}, "tendril", "fixtures/mappings/tendril.toml")
+        parse_mapping({**BASE, **change}, "tendril", "fixtures/mappings/tendril.toml", "tendril")
     assert fragment in str(error.value) and "fixtures/mappings/tendril.toml" in str(error.value)
 
 
@@ -164,7 +165,7 @@ def test_unknown_plant_variable_is_named(rig):
     network, plant_bus, _ = rig
     mapping = parse_mapping({**BASE, "sensor": [{"message": "TendonTensions",
                                                  "signals": {"T_1": "T_1", "T_2": "T_2", "T_3": "tension_3"}}]},
-                            "tendril", "m.toml")
+                            "tendril", "m.toml", "tendril")
     with pytest.raises(MappingError, match="tension_3"):
         SensorPublisher(plant_bus, mapping, CHANNELS, [0.0] * len(CHANNELS))
 

@@ -21,7 +21,7 @@ def write_plan(pytester, name: str, text: str) -> None:
 def test_plans_are_items_with_verdicts(pytester):
     write_plan(pytester, "passing", STATIC)
     write_plan(pytester, "failing", STATIC.replace('name = "tendril-static-taps-reference"', 'name = "failing"')
-               .replace('node = "harness.reference:ThresholdNode"', 'node = "none"'))
+               .replace("threshold = 5e-5", "threshold = 1.0"))   # a DUT that never fires
     write_plan(pytester, "slow", STATIC.replace('name = "tendril-static-taps-reference"', 'name = "slow-one"')
                .replace('tags = ["regression", "reference"]', 'tags = ["slow"]'))
     write_plan(pytester, "broken", STATIC.replace('name = "tendril-static-taps-reference"', 'name = "broken"')
@@ -41,7 +41,9 @@ def test_plant_can_bus_and_dut_fixtures(plant, can_bus, dut):
     tendril.set_parameters({"g_z": 0.0})
     tendril.initialize()
     assert tendril.get("tip_z") == 0.931
-    node = dut("harness.reference:ThresholdNode", config={"threshold": 2.0})
+    node = dut("harness.reference:ThresholdNode", config={
+        "contract": "tendril", "message": "TendonTensions", "signal": "T_1", "detector": "lw",
+        "command_message": "MotorCommand", "command": [0.0, 0.0, 0.0], "threshold": 2.0})
     probe = can_bus.attach("probe")
     can_bus.advance(0)
     node.step(500_000)

@@ -10,7 +10,7 @@ import can
 import pytest
 
 from buscontract.contract import dbc_path
-from harness.bus.mapping import load_mapping
+from harness.robot import find_robot
 from harness.bus.network import LockstepNetwork
 from harness.bus.plant_nodes import SensorPublisher
 from harness.bus.recorder import Recorder, RecordingError, ReplayNode, read_log
@@ -28,7 +28,7 @@ def record(path, steps=50):
     network.listeners.append(recorder)
     plant, listener = network.attach("plant"), network.attach("listener")
     values = [0.0, 0.0, 0.0, 5.0, 5.0, 5.0, 0.0, 0.0, 0.0]
-    publisher = SensorPublisher(plant, load_mapping("tendril"), CHANNELS, values)
+    publisher = SensorPublisher(plant, find_robot("tendril").signal_mapping(), CHANNELS, values)
     received = []
     for step in range(steps):
         network.advance(step * MS)

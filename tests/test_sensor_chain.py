@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from harness.robot import find_robot
 from harness.sensors.chain import ChannelSpec, SensorChain, SensorFault, SensorSpec, load_sensor_spec
 from harness.sensors.kinds import SENSOR_KINDS, SensorSpecError
 
@@ -129,7 +130,7 @@ def test_registry_and_errors():
 
 
 def test_tendril_sensor_file_has_the_models_defaults():
-    tendril = load_sensor_spec("tendril")
+    tendril = find_robot("tendril").sensor_spec()
     for i in (1, 2, 3):
         assert tendril.channels[f"dL_{i}"].settings["resolution"] == 25e-6
         assert tendril.channels[f"T_{i}"].settings["noise"] == 0.05

@@ -408,8 +408,8 @@ def test_continuity_across_series_switch(fmu, mode):
 # 7. contact
 # ------------------------------------------------------------------------------------------------------------
 CONTACT_NAMES = ["tip_x", "tip_y", "tip_z", "tip_vx", "tip_vy", "tip_vz", "F_contact_x", "F_contact_y",
-                 "F_contact_z", "contact", "contact_point_x", "contact_point_y", "contact_point_z",
-                 "impulse_x", "impulse_y", "impulse_z"]
+                 "F_contact_z", "site_1_contact", "site_1_point_x", "site_1_point_y", "site_1_point_z",
+                 "site_1_impulse_x", "site_1_impulse_y", "site_1_impulse_z"]
 CONTACT_PARAMS = dict(actuation=1.0, theta_x_start=0.3, theta_y_start=0.1, dtheta_x_start=0.5,
                       dtheta_y_start=-0.2)
 
@@ -462,9 +462,9 @@ def test_contact_force_hunt_crossley(fmu, case):
     assert np.linalg.norm(F_exp) > 0.5
     rel = np.linalg.norm(F - F_exp) / np.linalg.norm(F_exp)
     assert rel <= 1e-6, f"F_contact {F} expected {F_exp} (rel {rel:.3g})"
-    assert r["contact"][-1] == 1.0
+    assert r["site_1_contact"][-1] == 1.0
     for a in "xyz":
-        assert r[f"contact_point_{a}"][-1] == pytest.approx(r[f"tip_{a}"][-1], abs=1e-12)
+        assert r[f"site_1_point_{a}"][-1] == pytest.approx(r[f"tip_{a}"][-1], abs=1e-12)
 
 
 @pytest.mark.parametrize("mu", [0.3, 0.8])
@@ -496,7 +496,8 @@ def test_contact_off_when_clear_or_separating(fmu):
     1 + 1.5 alpha delta_dot < 0: force exactly 0 (max(0, .))."""
     p0, v0 = _tip0()
     n = unit((-1.0, 0.0, 0.0))
-    names = ["F_contact_x", "F_contact_y", "F_contact_z", "contact", "impulse_x", "impulse_y", "impulse_z"]
+    names = ["F_contact_x", "F_contact_y", "F_contact_z", "site_1_contact", "site_1_impulse_x", "site_1_impulse_y",
+             "site_1_impulse_z"]
     r = fmu.run(CONTACT_PARAMS, obstacle_inputs(2, n, float(n @ p0) - 1e-3), n_steps=1, names=names, h=1e-8)
     assert [r[k][-1] for k in names] == [0.0] * 7
     # receding wall: delta_dot = n.(v_obs - v_tip) = -(3 - v_tip_x) < -2.22 m/s
@@ -523,7 +524,7 @@ def test_contact_moving_plane_over_a_full_step(fmu, oracle_model):
     o = make_oracle(CONTACT_PARAMS)
     inp = Inputs.from_fmu_dict(inputs)
     x = o.step(o.initial_state(), 0.0, H, inp)
-    I = np.array([r["impulse_x"][-1], r["impulse_y"][-1], r["impulse_z"][-1]])
+    I = np.array([r["site_1_impulse_x"][-1], r["site_1_impulse_y"][-1], r["site_1_impulse_z"][-1]])
     relI = np.linalg.norm(I - x[7:10]) / np.linalg.norm(x[7:10])
     assert relI <= 1e-6, f"impulse {I} expected {x[7:10]} (rel {relI:.3g})"
     assert max(abs(r["theta_x"][-1] - x[0]), abs(r["theta_y"][-1] - x[1])) < 1e-9
@@ -548,16 +549,17 @@ def test_force_pulse_impulse(fmu, case):
     F_external at a step end inside the pulse is the pulse value at that time."""
     pc = PULSES[case]
     peak = 0.5
-    inputs = {"pulse_onset": pc["onset"], "pulse_duration": pc["duration"], "pulse_peak": peak,
-              "pulse_dir_x": pc["dir"][0], "pulse_dir_y": pc["dir"][1], "pulse_dir_z": pc["dir"][2],
-              "pulse_shape": pc["shape"]}
+    inputs = {"pulse_1_onset": pc["onset"], "pulse_1_duration": pc["duration"], "pulse_1_peak": peak,
+              "pulse_1_dir_x": pc["dir"][0], "pulse_1_dir_y": pc["dir"][1], "pulse_1_dir_z": pc["dir"][2],
+              "pulse_1_shape": pc["shape"]}
     n = int(round((pc["onset"] + pc["duration"]) / H)) + 20
-    names = ["impulse_x", "impulse_y", "impulse_z", "F_external_x", "F_external_y", "F_external_z"]
+    names = ["site_1_impulse_x", "site_1_impulse_y", "site_1_impulse_z", "F_external_x", "F_external_y",
+             "F_external_z"]
     r = fmu.run({"actuation": 1.0}, inputs, n_steps=n, names=names)
     t_end = (np.arange(n) + 1) * H
     total = peak * pc["duration"] * (2 / math.pi if pc["shape"] == 0.0 else 1.0)
     for j, a in enumerate("xyz"):
-        imp = r[f"impulse_{a}"]
+        imp = r[f"site_1_impulse_{a}"]
         expected = total * pc["dir"][j]
         got = float(np.sum(imp))
         if expected == 0.0:
@@ -586,19 +588,19 @@ def test_pulse_and_wall_dynamics_match_oracle(fmu, oracle_model):
     params = dict(actuation=1.0, theta_x_start=0.5, dtheta_y_start=0.4)
     p_wall = -0.12                          # wall at x = -0.12 (normal +x into free space)
     inputs = obstacle_inputs(2, (1.0, 0.0, 0.0), p_wall)
-    inputs.update({"pulse_onset": 0.10035, "pulse_duration": 2e-3, "pulse_peak": 0.5,
-                   "pulse_dir_x": 0.0, "pulse_dir_y": 1.0, "pulse_dir_z": 0.0, "pulse_shape": 0.0})
-    names = THETA + ["F_contact_x", "impulse_x", "impulse_y", "contact"]
+    inputs.update({"pulse_1_onset": 0.10035, "pulse_1_duration": 2e-3, "pulse_1_peak": 0.5,
+                   "pulse_1_dir_x": 0.0, "pulse_1_dir_y": 1.0, "pulse_1_dir_z": 0.0, "pulse_1_shape": 0.0})
+    names = THETA + ["F_contact_x", "site_1_impulse_x", "site_1_impulse_y", "site_1_contact"]
     n = 800
     r = fmu.run(params, inputs, n_steps=n, names=names)
     _, ref = make_oracle(params).simulate(n * H, inputs=Inputs.from_fmu_dict(inputs), names=names)
-    assert np.max(ref["contact"]) == 1.0 and np.max(ref["F_contact_x"]) > 0.5
+    assert np.max(ref["site_1_contact"]) == 1.0 and np.max(ref["F_contact_x"]) > 0.5
     dev = {k: float(np.max(np.abs(r[k] - ref[k]))) for k in names}
     assert dev["theta_x"] <= 1e-6 and dev["theta_y"] <= 1e-6, dev
     assert dev["F_contact_x"] <= 1e-6 * np.max(np.abs(ref["F_contact_x"])), dev
-    assert dev["impulse_x"] <= 1e-6 * np.max(np.abs(ref["impulse_x"])), dev
-    assert dev["impulse_y"] <= 1e-6 * np.max(np.abs(ref["impulse_y"])), dev
-    assert np.array_equal(r["contact"], ref["contact"])
+    assert dev["site_1_impulse_x"] <= 1e-6 * np.max(np.abs(ref["site_1_impulse_x"])), dev
+    assert dev["site_1_impulse_y"] <= 1e-6 * np.max(np.abs(ref["site_1_impulse_y"])), dev
+    assert np.array_equal(r["site_1_contact"], ref["site_1_contact"])
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -609,13 +611,257 @@ def test_fmi2_and_fmi3_identical(fmu):
     agrees to 1e-12 at every step."""
     params = dict(actuation=0.0, theta_x_start=0.8, dtheta_y_start=0.5, m_rod=0.005)
     inputs = obstacle_inputs(1, (1.0, 0.0, 0.0), -0.1)
-    inputs.update({"pulse_onset": 0.20035, "pulse_duration": 2e-3, "pulse_peak": 0.5, "pulse_dir_x": 0.0,
-                   "pulse_dir_y": 1.0, "pulse_dir_z": 0.0, "pulse_shape": 0.0, "u_cmd_1": 1e-3})
+    inputs.update({"pulse_1_onset": 0.20035, "pulse_1_duration": 2e-3, "pulse_1_peak": 0.5, "pulse_1_dir_x": 0.0,
+                   "pulse_1_dir_y": 1.0, "pulse_1_dir_z": 0.0, "pulse_1_shape": 0.0, "u_cmd_1": 1e-3})
     sched = {300: {"u_cmd_2": -1e-3, "u_cmd_3": 2e-3}}
     n = 1000
     r2 = fmu.run(params, inputs, n_steps=n, names=OUTPUTS, schedule=sched, fmi=2, with_initial=True)
     r3 = fmu.run(params, inputs, n_steps=n, names=OUTPUTS, schedule=sched, fmi=3, with_initial=True)
-    assert np.max(r3["contact"]) == 1.0 and np.max(np.abs(r3["impulse_y"])) > 0
+    assert np.max(r3["site_1_contact"]) == 1.0 and np.max(np.abs(r3["site_1_impulse_y"])) > 0
     worst = max(OUTPUTS, key=lambda k: float(np.max(np.abs(r2[k] - r3[k]))))
     diff = float(np.max(np.abs(r2[worst] - r3[worst])))
     assert diff <= 1e-12, f"max |FMI2 - FMI3| = {diff:.3g} in {worst}"
+
+
+# ------------------------------------------------------------------------------------------------------------
+# 10. sphere obstacles (docs/fmu-interface.md): delta = r - |x - c|, n = (x - c)/|x - c|, delta_dot = -n.(v - v_c)
+# ------------------------------------------------------------------------------------------------------------
+SITE_NAMES = ["site_1_contact"] + [f"site_1_{q}_{a}" for q in ("ref", "force", "point", "impulse") for a in "xyz"]
+SPHERE_NAMES = CONTACT_NAMES + ["sphere_1_force", "sphere_2_force", "F_external_x", "F_external_y",
+                                "F_external_z"] + [n for n in SITE_NAMES if n not in CONTACT_NAMES]
+SWING_PARAMS = dict(actuation=1.0, theta_x_start=0.6, dtheta_y_start=0.3)   # hanging swing, equal tensions
+
+
+def sphere_inputs(k, c, radius, v=(0.0, 0.0, 0.0), stiffness=None, damping=None):
+    out = {f"sphere_{k}_cx": c[0], f"sphere_{k}_cy": c[1], f"sphere_{k}_cz": c[2], f"sphere_{k}_radius": radius,
+           f"sphere_{k}_vx": v[0], f"sphere_{k}_vy": v[1], f"sphere_{k}_vz": v[2]}
+    if stiffness is not None:
+        out[f"sphere_{k}_stiffness"] = stiffness
+    if damping is not None:
+        out[f"sphere_{k}_damping"] = damping
+    return out
+
+
+def _sphere_in_the_swing(radius, theta_x=-0.3, lateral=0.015):
+    """A sphere whose surface the swinging tip (SWING_PARAMS) meets near theta_x, slightly off its path."""
+    pos, J = make_oracle(SWING_PARAMS).tip((theta_x, 0.0))
+    tangent = unit(J[:, 0])                      # the tip moves along -tangent there
+    return pos - radius * tangent + np.array([0.0, lateral, 0.0])
+
+
+def _vector(r, prefix, row=-1):
+    return np.array([r[f"{prefix}{a}"][row] for a in "xyz"])
+
+
+SPHERE_CASES = {
+    # name: (exponent, [(slot, direction of x - c, penetration at t = 0, radius, centre velocity, k, alpha)])
+    "static": (1.0, [(1, (-1.0, 0.2, -0.3), 3e-3, 0.05, (0.0, 0.0, 0.0), 2000.0, 0.3)]),
+    "moving_exponent_1_5": (1.5, [(2, (0.3, -0.9, 0.2), 2e-3, 0.2, (0.1, -0.05, 0.02), 1e4, 0.5)]),
+    "two_spheres": (1.0, [(1, (-1.0, 0.0, 0.0), 1e-3, 0.02, (0.0, 0.0, 0.0), 2000.0, 0.3),
+                          (2, (0.0, -1.0, 0.2), 4e-3, 1.0, (0.0, 0.3, 0.0), 5000.0, 0.2)]),
+}
+
+
+@pytest.mark.parametrize("case", list(SPHERE_CASES))
+def test_sphere_force_hunt_crossley(fmu, case):
+    """After one short step (1e-8 s) the force of spheres placed at a known penetration is the closed-form
+    Hunt-Crossley k delta^n (1 + 1.5 alpha delta_dot) along (x - c)/|x - c|, with the centre moved by v_c h and
+    delta_dot = -n.(v - v_c) from the FMU's tip outputs (1e-9); penetration and direction are the ones placed;
+    sphere_k_force is the normal force; the site truth is the tip's (flag 1, point = ref = tip, force = F_contact)."""
+    exponent, spec = SPHERE_CASES[case]
+    p0, _ = _tip0()
+    inputs, spheres = {}, []
+    for slot, direction, pen, radius, v, k, alpha in spec:
+        c = p0 - (radius - pen) * unit(direction)
+        inputs.update(sphere_inputs(slot, c, radius, v, stiffness=k, damping=alpha))
+        spheres.append((slot, unit(direction), pen, c, radius, np.asarray(v), k, alpha))
+    hs = 1e-8
+    r = fmu.run(dict(CONTACT_PARAMS, contact_exponent=exponent), inputs, n_steps=1, names=SPHERE_NAMES, h=hs)
+    tip, tip_v = _vector(r, "tip_"), _vector(r, "tip_v")
+    total = np.zeros(3)
+    for slot, direction, pen, c, radius, v, k, alpha in spheres:
+        offset = tip - (c + v * hs)
+        delta = radius - np.linalg.norm(offset)
+        n = offset / np.linalg.norm(offset)
+        assert delta == pytest.approx(pen, abs=1e-8) and np.linalg.norm(n - direction) < 1e-6
+        normal_force = k * delta**exponent * (1.0 + 1.5 * alpha * -(n @ (tip_v - v)))
+        assert r[f"sphere_{slot}_force"][-1] == pytest.approx(normal_force, rel=1e-9)
+        total += normal_force * n
+    force = _vector(r, "F_contact_")
+    assert np.linalg.norm(total) > 0.5
+    assert np.linalg.norm(force - total) <= 1e-9 * np.linalg.norm(total), (force, total)
+    assert r["site_1_contact"][-1] == 1.0
+    assert np.array_equal(_vector(r, "site_1_force_"), force + _vector(r, "F_external_"))
+    assert np.array_equal(_vector(r, "site_1_point_"), tip) and np.array_equal(_vector(r, "site_1_ref_"), tip)
+
+
+@pytest.mark.parametrize("mu", [0.3, 0.8])
+def test_sphere_friction_opposes_slip(fmu, mu):
+    """The half-space's regularised Coulomb law on a sphere: -mu F_n tanh(|v_t|/v_eps) v_t/|v_t|, v_t the tip's
+    velocity relative to the centre, tangential to the sphere's normal (1e-9 relative)."""
+    p0, _ = _tip0()
+    direction, radius, pen = unit((-1.0, 0.0, -1.0)), 0.1, 1.5e-3
+    velocity = np.array([0.03, 0.05, -0.03])              # tangential to the normal: the sphere slides by
+    c = p0 - (radius - pen) * direction
+    params = dict(CONTACT_PARAMS, friction_mu=mu, friction_v_eps=2e-3)
+    hs = 1e-8
+    r = fmu.run(params, sphere_inputs(1, c, radius, tuple(velocity)), n_steps=1, names=SPHERE_NAMES, h=hs)
+    tip, tip_v = _vector(r, "tip_"), _vector(r, "tip_v")
+    offset = tip - (c + velocity * hs)
+    n = offset / np.linalg.norm(offset)
+    relative = tip_v - velocity
+    tangential = relative - (relative @ n) * n
+    normal_force = 2000.0 * (radius - np.linalg.norm(offset)) * (1.0 + 1.5 * 0.3 * -(n @ relative))
+    slip = np.linalg.norm(tangential)
+    expected = normal_force * n - mu * normal_force * math.tanh(slip / 2e-3) * tangential / slip
+    force = _vector(r, "F_contact_")
+    assert slip > 0.01 and normal_force > 1.0
+    assert np.linalg.norm(force - expected) <= 1e-9 * np.linalg.norm(expected), (force, expected)
+    assert r["sphere_1_force"][-1] == pytest.approx(normal_force, rel=1e-9)
+
+
+def test_sphere_inactive_clear_and_at_its_centre(fmu):
+    """Radius 0 (or negative) disables a slot even with its centre on the tip; a sphere 1 mm clear gives exactly
+    0; a tip exactly at the centre gets a finite force k r (1 + 1.5 alpha delta_dot) along +z (the documented
+    fallback normal), and the run stays finite."""
+    names = SPHERE_NAMES + THETA
+    r0 = fmu.run(CONTACT_PARAMS, None, n_steps=0, names=["tip_x", "tip_y", "tip_z", "tip_vz"], with_initial=True)
+    tip, tip_vz = _vector(r0, "tip_", 0), r0["tip_vz"][0]
+    for radius in (0.0, -0.1):
+        r = fmu.run(CONTACT_PARAMS, sphere_inputs(1, tip, radius), n_steps=1, names=names, with_initial=True)
+        assert np.all(r["sphere_1_force"] == 0.0) and np.all(r["site_1_contact"] == 0.0)
+    r = fmu.run(CONTACT_PARAMS, sphere_inputs(2, tip + np.array([0.0, 0.0, 0.051]), 0.05), n_steps=1, names=names,
+                h=1e-8)
+    assert [r[k][-1] for k in ("sphere_2_force", "F_contact_x", "F_contact_y", "F_contact_z", "site_1_contact")] \
+        == [0.0] * 5
+    r = fmu.run(CONTACT_PARAMS, sphere_inputs(1, tip, 0.01), n_steps=5, names=names, with_initial=True)
+    assert all(np.all(np.isfinite(v)) for v in r.values())
+    expected = 2000.0 * 0.01 * (1.0 + 1.5 * 0.3 * -tip_vz)
+    assert r["sphere_1_force"][0] == pytest.approx(expected, rel=1e-12)
+    assert np.array_equal(_vector(r, "F_contact_", 0), np.array([0.0, 0.0, r["sphere_1_force"][0]]))
+
+
+@pytest.mark.parametrize("exponent,stiffness", [(1.0, 2000.0), (1.5, 1e5)])
+def test_undamped_sphere_bounce_conserves_energy(fmu, exponent, stiffness):
+    """Frictionless, alpha = 0, a fixed sphere in the path of an undamped swing (B = 0, equal tensions, gravity
+    on): kinetic + bending + gravity + the contact potential k delta^(n+1)/(n+1), from the outputs, is the same
+    after the bounce as before it and drifts during it by less than 2e-4 of the oscillation energy (the contact
+    held > 50 % of it); with a 4x finer substep the drift falls below 3e-6 (it is integration error)."""
+    radius = 0.05
+    c = _sphere_in_the_swing(radius)
+    params = dict(SWING_PARAMS, B=0.0, contact_exponent=exponent)
+    inputs = sphere_inputs(1, c, radius, stiffness=stiffness, damping=0.0)
+    names = ["tip_x", "tip_y", "tip_z", "tip_vx", "tip_vy", "tip_vz", "theta_x", "theta_y", "sphere_1_force",
+             "site_1_contact"]
+    m, g = P0.m_tip, np.array([P0.g_x, P0.g_y, P0.g_z])
+
+    def energy(substep):
+        r = fmu.run(dict(params, substep=substep), inputs, n_steps=500, names=names, with_initial=True)
+        pos, vel = np.stack([r[f"tip_{a}"] for a in "xyz"], 1), np.stack([r[f"tip_v{a}"] for a in "xyz"], 1)
+        delta = np.maximum(radius - np.linalg.norm(pos - c, axis=1), 0.0)
+        contact = stiffness * delta ** (exponent + 1) / (exponent + 1)
+        E = 0.5 * m * np.sum(vel**2, 1) + 0.5 * K_B * (r["theta_x"]**2 + r["theta_y"]**2) - m * pos @ g + contact
+        return r, E, contact
+
+    r, E, contact = energy(P0.substep)
+    touching = np.flatnonzero(r["site_1_contact"])
+    assert len(touching) >= 3 and np.all(np.diff(touching) == 1) and touching[-1] < len(E) - 1, touching
+    assert np.array_equal(touching, np.flatnonzero(r["sphere_1_force"]))
+    E_osc = E[0] - (-m * P0.g_z * P0.s)                       # above rest at theta = 0
+    assert np.max(contact) > 0.5 * E_osc
+    assert abs(E[touching[-1] + 1] - E[touching[0] - 1]) <= 2e-4 * E_osc
+    assert np.max(np.abs(E - E[0])) <= 2e-4 * E_osc
+    _, E_fine, _ = energy(P0.substep / 4)
+    assert np.max(np.abs(E_fine - E_fine[0])) <= 3e-6 * E_osc
+
+
+def test_large_sphere_tends_to_the_tangent_half_space(fmu):
+    """A sphere whose surface is the tangent plane of a half-space at the tip (same penetration and normal there)
+    gives the half-space's force history to O(1/r): over 60 ms of a tip bouncing off it the largest force
+    difference shrinks 10x per 10x radius, down to < 2e-6 of the peak at r = 100 m."""
+    p0, v0 = _tip0()
+    n = unit(-unit(v0) + np.array([0.0, 0.3, 0.0]))          # the tip runs obliquely into it
+    pen = 1e-3
+    names = ["F_contact_x", "F_contact_y", "F_contact_z", "site_1_contact"]
+    plane = fmu.run(CONTACT_PARAMS, obstacle_inputs(1, n, float(n @ p0) + pen), n_steps=60, names=names)
+    F_plane = np.stack([plane[k] for k in names[:3]], 1)
+    peak = np.max(np.linalg.norm(F_plane, axis=1))
+    assert peak > 1.0 and 0 < np.sum(plane["site_1_contact"]) < 60       # it bounces off
+    errors = []
+    for radius in (1.0, 10.0, 100.0):
+        sphere = fmu.run(CONTACT_PARAMS, sphere_inputs(1, p0 - (radius - pen) * n, radius), n_steps=60, names=names)
+        F_sphere = np.stack([sphere[k] for k in names[:3]], 1)
+        errors.append(float(np.max(np.linalg.norm(F_sphere - F_plane, axis=1))) / peak)
+    assert errors[2] < 2e-6, errors
+    for coarse, fine in zip(errors, errors[1:]):
+        assert 7.0 < coarse / fine < 13.0, errors
+
+
+@pytest.mark.parametrize("theta", [(0.0, 0.0), (1e-9, -2e-9), (0.3, 0.1), (0.5 - 1e-9, 0.0), (0.4, -0.3001),
+                                   (2.0, -1.5), (-3.0, 1.0)])
+def test_site_unobservable_direction(fmu, oracle_model, theta):
+    """site_1_unobservable = J_theta_x x J_theta_y / |.| of the oracle's sympy Jacobian at the FMU's theta
+    (1e-12), a unit vector orthogonal to both columns; the tip tangent +z when straight."""
+    names = THETA + [f"site_1_unobservable_{a}" for a in "xyz"]
+    params = dict(actuation=1.0, theta_x_start=theta[0], theta_y_start=theta[1], dtheta_x_start=0.4)
+    r = fmu.run(params, None, n_steps=3, names=names, with_initial=True)
+    oracle = make_oracle(params)
+    for row in range(len(r["theta_x"])):
+        _, J = oracle.tip((r["theta_x"][row], r["theta_y"][row]))
+        expected = np.cross(J[:, 0], J[:, 1])
+        expected /= np.linalg.norm(expected)
+        got = _vector(r, "site_1_unobservable_", row)
+        assert np.max(np.abs(got - expected)) < 1e-12, (row, got, expected)
+    if theta == (0.0, 0.0):
+        assert np.array_equal(_vector(r, "site_1_unobservable_", 0), np.array([0.0, 0.0, 1.0]))
+
+
+def test_site_unobservable_is_zero_where_the_rank_is_lost(fmu):
+    """At T = 2 pi the section's J_theta has rank 1 (the tip circle closes): no single direction, the 0 vector."""
+    r = fmu.run(dict(actuation=1.0, theta_x_start=2 * math.pi), None, n_steps=0,
+                names=[f"site_1_unobservable_{a}" for a in "xyz"], with_initial=True)
+    assert [r[f"site_1_unobservable_{a}"][0] for a in "xyz"] == [0.0, 0.0, 0.0]
+
+
+def test_site_impulse_is_the_integral_of_site_force(fmu):
+    """A sphere bounce and a tilted half-sine pulse: site_1_impulse of each 1 ms step equals Simpson's rule on
+    site_1_force sampled every 10 us by a second run with the same 10 us substeps (1e-5 of the largest impulse);
+    site_1_contact (at the step end) is 1 only in steps with an impulse, which it misses only where a contact
+    ended inside the step (once per episode)."""
+    from scipy.integrate import simpson
+    radius = 0.05
+    params = dict(SWING_PARAMS, substep=1e-5)
+    inputs = sphere_inputs(1, _sphere_in_the_swing(radius), radius)
+    inputs.update({"pulse_1_onset": 0.10036, "pulse_1_duration": 2.5e-3, "pulse_1_peak": 0.5,
+                   "pulse_1_dir_x": 0.0, "pulse_1_dir_y": 0.6, "pulse_1_dir_z": 0.8})
+    n, fine = 300, 100
+    coarse = fmu.run(params, inputs, n_steps=n, names=[f"site_1_impulse_{a}" for a in "xyz"] + ["site_1_contact"])
+    sampled = fmu.run(params, inputs, n_steps=n * fine, names=[f"site_1_force_{a}" for a in "xyz"], h=H / fine,
+                      with_initial=True)
+    impulse = np.stack([coarse[f"site_1_impulse_{a}"] for a in "xyz"], 1)
+    force = np.stack([sampled[f"site_1_force_{a}"] for a in "xyz"], 1)
+    quadrature = np.array([simpson(force[k * fine:(k + 1) * fine + 1], dx=H / fine, axis=0) for k in range(n)])
+    largest = np.max(np.abs(impulse))
+    assert largest > 1e-3
+    assert np.max(np.abs(impulse - quadrature)) <= 1e-5 * largest
+    touched, flagged = np.any(impulse != 0.0, axis=1), coarse["site_1_contact"] == 1.0
+    assert np.sum(flagged) >= 5 and np.all(touched[flagged]) and np.sum(touched & ~flagged) == 2
+
+
+def test_moving_sphere_bounce_matches_oracle(fmu, oracle_model):
+    """A sphere moving into the swing (its centre input advanced every step, as the rig does), with damping:
+    theta, the contact force and the per-step impulse agree with the oracle's own sphere model to 1e-6."""
+    radius, v = 0.04, np.array([0.2, 0.0, 0.05])
+    c0 = _sphere_in_the_swing(radius, theta_x=-0.2) - v * 0.3
+    inputs = sphere_inputs(2, c0, radius, tuple(v))
+    schedule = {k: dict(zip(("sphere_2_cx", "sphere_2_cy", "sphere_2_cz"), c0 + v * k * H)) for k in range(500)}
+    names = THETA + ["F_contact_x", "F_contact_y", "site_1_impulse_x", "site_1_impulse_z", "site_1_contact"]
+    r = fmu.run(SWING_PARAMS, inputs, n_steps=500, names=names, schedule=schedule)
+    _, ref = make_oracle(SWING_PARAMS).simulate(500 * H, inputs=Inputs.from_fmu_dict(inputs), schedule=schedule,
+                                                names=names)
+    assert np.max(ref["site_1_contact"]) == 1.0 and np.max(np.abs(ref["F_contact_x"])) > 0.5
+    dev = {k: float(np.max(np.abs(r[k] - ref[k]))) for k in names}
+    assert dev["theta_x"] <= 1e-6 and dev["theta_y"] <= 1e-6, dev
+    for k in names[2:6]:
+        assert dev[k] <= 1e-6 * np.max(np.abs(ref[k])), dev
+    assert np.array_equal(r["site_1_contact"], ref["site_1_contact"])

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.environment import Flap
+from harness.obstacles.flap import Flap
 from harness.plan.loader import load_plan
 from harness.result import build_result
 from harness.runner import Run, RunOptions, execute_plan
@@ -18,17 +18,13 @@ PLANS = Path(__file__).resolve().parents[1] / "test_plans" / "tendril"
 
 def run_watching_the_flap(loaded):
     """Run the plan and note the flap's angular rate at every step (the environment's own state)."""
-    run = Run(loaded, RunOptions())
     rates: list[float] = []
-    step = run._step
 
-    def step_and_watch(n: int) -> None:
-        step(n)
-        flap = next(m for m in run.environment.models if isinstance(m, Flap))
-        rates.append(flap.rate)
+    class FlapWatcher:
+        def stepped(self, run: Run, n: int, t_ns: int) -> None:
+            rates.append(next(m for m in run.environment.models if isinstance(m, Flap)).rate)
 
-    run._step = step_and_watch
-    return run.execute(), np.array(rates)
+    return Run(loaded, RunOptions(), observers=(FlapWatcher(),)).execute(), np.array(rates)
 
 
 def test_every_flap_strike_is_found_by_the_dim():
@@ -53,7 +49,7 @@ def test_one_plate_stroke_is_one_contact_episode():
     at the time the plan's comment gives, pushing along the stroke's normal, with the peaks the comment gives."""
     loaded = load_plan(PLANS / "static-plate-taps.toml")
     record = execute_plan(loaded, RunOptions())
-    episodes = truth_episodes(record.traces, loaded.plan.plan.step, None)
+    episodes = truth_episodes(record.traces, loaded.plan.plan.step, loaded.interface)
     plates = loaded.plan.impact
     assert len(episodes) == len(plates) == 5
     for episode, plate, expected_onset in zip(episodes, plates, [1.0 + 5 * i for i in range(5)]):
@@ -115,7 +111,7 @@ def test_a_dim_roc_from_the_moving_run_log_without_a_rerun(tmp_path):
 
     loaded = load_plan(PLANS / "moving-taps.toml")
     record = Run(loaded, RunOptions(out_dir=str(tmp_path))).execute()
-    episodes = truth_episodes(record.traces, loaded.plan.plan.step, 0.931)
+    episodes = truth_episodes(record.traces, loaded.plan.plan.step, loaded.interface)
     preset = load_preset("tendril", loaded.plan.dut.preset)
     samples = read_can_log(tmp_path / loaded.plan.plan.name / "can.blf")
     dim = run_offline(preset, samples.times, samples.lengths, samples.tensions, ["dim"]).values["dim"]

@@ -66,3 +66,19 @@ void cc_tip_bias(double s, const double theta[2], const double dtheta[2], const 
     }
     h[2] = s * (f->s2 * rate_squared + f->s3 * rho * rho);
 }
+
+static double column_norm(const double jacobian[3][2], int column) {
+    return sqrt(jacobian[0][column] * jacobian[0][column] + jacobian[1][column] * jacobian[1][column] +
+                jacobian[2][column] * jacobian[2][column]);
+}
+
+void cc_unobservable_direction(const double jacobian[3][2], double n[3]) {
+    double cross[3] = {jacobian[1][0] * jacobian[2][1] - jacobian[2][0] * jacobian[1][1],
+                       jacobian[2][0] * jacobian[0][1] - jacobian[0][0] * jacobian[2][1],
+                       jacobian[0][0] * jacobian[1][1] - jacobian[1][0] * jacobian[0][1]};
+    double norm = sqrt(cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2]);
+    /* Relative to the columns, so that the round-off left where the rank is lost is not blown up into a
+     * direction. */
+    int full_rank = norm > 1e-12 * column_norm(jacobian, 0) * column_norm(jacobian, 1);
+    for (int i = 0; i < 3; i++) n[i] = full_rank ? cross[i] / norm : 0.0;
+}

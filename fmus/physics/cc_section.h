@@ -19,4 +19,8 @@ void cc_tip_jacobian(double s, const double theta[2], const BendFunctions *f, do
 /* Bias acceleration h: a_tip = J_theta theta_dd + h. */
 void cc_tip_bias(double s, const double theta[2], const double dtheta[2], const BendFunctions *f, double h[3]);
 
+/* n_c = J_theta_x x J_theta_y / |.| (MODELS.md §2): the tip-force direction an inextensible section cannot feel;
+ * the 0 vector where J_theta loses rank (T = 2 pi), where no single direction is the unobservable one. */
+void cc_unobservable_direction(const double jacobian[3][2], double n[3]);
+
 #endif

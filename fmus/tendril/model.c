@@ -1,6 +1,7 @@
 /* Tendril physics (MODELS.md §4a): one inextensible constant-curvature section with a tip mass, three tendons
  * at offset R (motor-position or tension actuation), optional distributed rod mass, Hunt–Crossley tip contact
- * with moving half-spaces, and a scripted tip force pulse. */
+ * with moving half-spaces and spheres, and a scripted tip force pulse. The tip is the one contact site of
+ * docs/fmu-interface.md. */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -8,26 +9,35 @@
 #include "cc_section.h"
 #include "contact.h"
 #include "model_api.h"
+#include "pulse.h"
 
 #define PI 3.14159265358979323846
 #define N_TENDONS 3
 
 /* The model indexes these groups as VR_<first> + i: the table must keep them contiguous and in order. */
-_Static_assert(VR_obstacle_2_nx - VR_obstacle_1_nx == OBSTACLE_FIELDS, "obstacle inputs must be contiguous");
+_Static_assert(VR_obstacle_2_nx - VR_obstacle_1_nx == HALF_SPACE_FIELDS && VR_obstacle_1_damping - VR_obstacle_1_nx ==
+               HALF_SPACE_FIELDS - 1, "obstacle inputs must be contiguous, in half_space_from_inputs' order");
+_Static_assert(VR_sphere_2_cx - VR_sphere_1_cx == SPHERE_FIELDS && VR_sphere_1_radius - VR_sphere_1_cx == 3 &&
+               VR_sphere_1_damping - VR_sphere_1_cx == SPHERE_FIELDS - 1,
+               "sphere inputs must be contiguous, in sphere_from_inputs' order");
 _Static_assert(VR_u_cmd_3 - VR_u_cmd_1 == 2 && VR_T_cmd_3 - VR_T_cmd_1 == 2, "commands must be contiguous");
 _Static_assert(VR_L_3 - VR_L_1 == 2 && VR_dL_3 - VR_dL_1 == 2 && VR_T_3 - VR_T_1 == 2 && VR_u_3 - VR_u_1 == 2,
                "tendon outputs must be contiguous");
-_Static_assert(VR_tip_z - VR_tip_x == 2 && VR_tip_vz - VR_tip_vx == 2 && VR_impulse_z - VR_impulse_x == 2 &&
-               VR_F_contact_z - VR_F_contact_x == 2 && VR_F_external_z - VR_F_external_x == 2 &&
-               VR_contact_point_z - VR_contact_point_x == 2, "vector outputs must be contiguous");
-_Static_assert(VR_obstacle_6_force - VR_obstacle_1_force == N_OBSTACLES - 1, "obstacle forces contiguous");
+_Static_assert(VR_tip_z - VR_tip_x == 2 && VR_tip_vz - VR_tip_vx == 2 && VR_F_contact_z - VR_F_contact_x == 2 &&
+               VR_F_external_z - VR_F_external_x == 2 && VR_site_1_ref_z - VR_site_1_ref_x == 2 &&
+               VR_site_1_force_z - VR_site_1_force_x == 2 && VR_site_1_point_z - VR_site_1_point_x == 2 &&
+               VR_site_1_impulse_z - VR_site_1_impulse_x == 2 &&
+               VR_site_1_unobservable_z - VR_site_1_unobservable_x == 2, "vector outputs must be contiguous");
+_Static_assert(VR_sphere_2_force - VR_obstacle_1_force == N_OBSTACLES + N_SPHERES - 1,
+               "slot forces contiguous, half-spaces then spheres (obstacle_slots_force's order)");
+_Static_assert(VR_pulse_1_shape - VR_pulse_1_onset == PULSE_FIELDS - 1, "pulse inputs contiguous, in pulse.h's order");
 
 /* What the tip sees at one instant. */
 typedef struct {
     double position[3], velocity[3];
     double contact_force[3], pulse_force[3];
-    double normal_force[N_OBSTACLES];
-    int in_contact;
+    double normal_force[N_OBSTACLES + N_SPHERES];   /* per slot: half-spaces, then spheres */
+    int in_contact;                                 /* any obstacle or pulse force acts */
 } TipLoads;
 
 /* Gauss–Legendre, 4 points on [-1, 1]. */
@@ -88,51 +98,21 @@ void model_begin_step(ModelData *data, const double *v, double t, double *x) {
 }
 
 double model_begin_segment(ModelData *data, const double *v, double t0, double t1) {
-    double onset = v[VR_pulse_onset], end = onset + v[VR_pulse_duration];
-    double tiny = 1e-12 * (1.0 + fabs(t1));
-    double segment_end = t1;
-    if (onset > t0 + tiny && onset < segment_end) segment_end = onset;
-    if (end > t0 + tiny && end < segment_end) segment_end = end;
-    data->pulse_on = v[VR_pulse_duration] > 0.0 && t0 >= onset - tiny && segment_end <= end + tiny;
-    return segment_end;
+    return pulse_segment_end(&v[VR_pulse_1_onset], t0, t1, &data->pulse_on);
 }
 
-static void pulse_force(const ModelData *data, const double *v, double t, double force[3]) {
-    force[0] = force[1] = force[2] = 0.0;
-    if (!data->pulse_on) return;
-    double direction[3] = {v[VR_pulse_dir_x], v[VR_pulse_dir_y], v[VR_pulse_dir_z]};
-    double norm = sqrt(direction[0] * direction[0] + direction[1] * direction[1] + direction[2] * direction[2]);
-    if (norm < 1e-12) return;
-    double magnitude = v[VR_pulse_peak];
-    if (v[VR_pulse_shape] == 0.0) {
-        double phase = (t - v[VR_pulse_onset]) / v[VR_pulse_duration];
-        if (phase < 0.0) phase = 0.0;
-        if (phase > 1.0) phase = 1.0;
-        magnitude *= sin(PI * phase);
-    }
-    for (int i = 0; i < 3; i++) force[i] = magnitude * direction[i] / norm;
-}
-
-static void obstacle_forces(const ModelData *data, const double *v, double t, TipLoads *tip) {
-    ContactLaw law = {v[VR_contact_exponent], v[VR_friction_mu], v[VR_friction_v_eps]};
-    tip->in_contact = 0;
-    tip->contact_force[0] = tip->contact_force[1] = tip->contact_force[2] = 0.0;
-    for (int k = 0; k < N_OBSTACLES; k++) {
-        HalfSpace plane;
-        tip->normal_force[k] = 0.0;
-        if (!half_space_from_inputs(&v[VR_obstacle_1_nx + k * OBSTACLE_FIELDS], &plane)) continue;
-        tip->normal_force[k] = half_space_force(&plane, &law, t - data->step_start, tip->position, tip->velocity,
-                                                tip->contact_force);
-        tip->in_contact |= tip->normal_force[k] > 0.0;
-    }
-}
-
+/* Obstacles and pulse on the tip at t; `pulse_inside` says whether t lies within the pulse. */
 static void tip_loads(const ModelData *data, const double *v, double t, const double p[3], const double vel[3],
-                      TipLoads *tip) {
+                      int pulse_inside, TipLoads *tip) {
+    ContactLaw law = {v[VR_contact_exponent], v[VR_friction_mu], v[VR_friction_v_eps]};
+    ObstacleSlots slots = {&v[VR_obstacle_1_nx], N_OBSTACLES, &v[VR_sphere_1_cx], N_SPHERES};
     memcpy(tip->position, p, sizeof tip->position);
     memcpy(tip->velocity, vel, sizeof tip->velocity);
-    obstacle_forces(data, v, t, tip);
-    pulse_force(data, v, t, tip->pulse_force);
+    tip->contact_force[0] = tip->contact_force[1] = tip->contact_force[2] = 0.0;
+    tip->in_contact = obstacle_slots_force(&slots, &law, t - data->step_start, p, vel, tip->contact_force,
+                                           tip->normal_force);
+    pulse_force(&v[VR_pulse_1_onset], pulse_inside, t, tip->pulse_force);
+    for (int r = 0; r < 3; r++) tip->in_contact |= tip->pulse_force[r] != 0.0;
 }
 
 /* Tendon tensions from the state (motor-position mode) or the clamped commands (tension mode). */
@@ -197,7 +177,7 @@ void model_derivatives(const ModelData *data, const double *v, double t, const d
     for (int r = 0; r < 3; r++) vel[r] = jacobian[r][0] * dtheta[0] + jacobian[r][1] * dtheta[1];
 
     TipLoads tip;
-    tip_loads(data, v, t, p, vel, &tip);
+    tip_loads(data, v, t, p, vel, data->pulse_on, &tip);
     double inertia[2][2] = {{0.0, 0.0}, {0.0, 0.0}}, rhs[2] = {0.0, 0.0};
     add_point_mass(v[VR_m_tip], jacobian, bias, gravity, inertia, rhs);
     for (int a = 0; a < 2; a++) {
@@ -238,6 +218,20 @@ static void tendon_outputs(const ModelData *data, double *v, const double *x) {
     }
 }
 
+/* The truth of the one contact site, the tip (docs/fmu-interface.md). */
+static void site_outputs(double *v, const TipLoads *tip, const double jacobian[3][2], const double *x) {
+    double unobservable[3];
+    cc_unobservable_direction(jacobian, unobservable);
+    for (int r = 0; r < 3; r++) {
+        v[VR_site_1_ref_x + r] = tip->position[r];
+        v[VR_site_1_force_x + r] = tip->contact_force[r] + tip->pulse_force[r];
+        v[VR_site_1_point_x + r] = tip->in_contact ? tip->position[r] : 0.0;
+        v[VR_site_1_impulse_x + r] = x[X_IMPULSE_X + r];
+        v[VR_site_1_unobservable_x + r] = unobservable[r];
+    }
+    v[VR_site_1_contact] = tip->in_contact ? 1.0 : 0.0;
+}
+
 void model_outputs(const ModelData *data, double *v, double t, const double *x) {
     const double theta[2] = {x[X_THETA_X], x[X_THETA_Y]};
     const double dtheta[2] = {x[X_DTHETA_X], x[X_DTHETA_Y]};
@@ -248,11 +242,8 @@ void model_outputs(const ModelData *data, double *v, double t, const double *x) 
     cc_tip_jacobian(v[VR_s], theta, &f, jacobian);
     for (int r = 0; r < 3; r++) vel[r] = jacobian[r][0] * dtheta[0] + jacobian[r][1] * dtheta[1];
 
-    /* The pulse is reported as it acts just before t (the end of the step's last segment). */
-    ModelData at_end = *data;
-    at_end.pulse_on = v[VR_pulse_duration] > 0.0 && t > v[VR_pulse_onset] && t <= v[VR_pulse_onset] + v[VR_pulse_duration];
     TipLoads tip;
-    tip_loads(&at_end, v, t, p, vel, &tip);
+    tip_loads(data, v, t, p, vel, pulse_acts_before(&v[VR_pulse_1_onset], t), &tip);
 
     tendon_outputs(data, v, x);
     v[VR_theta_x] = theta[0];
@@ -263,10 +254,8 @@ void model_outputs(const ModelData *data, double *v, double t, const double *x) 
         v[VR_tip_x + r] = p[r];
         v[VR_tip_vx + r] = vel[r];
         v[VR_F_contact_x + r] = tip.contact_force[r];
-        v[VR_contact_point_x + r] = tip.in_contact ? p[r] : 0.0;
         v[VR_F_external_x + r] = tip.pulse_force[r];
-        v[VR_impulse_x + r] = x[X_IMPULSE_X + r];
     }
-    v[VR_contact] = tip.in_contact ? 1.0 : 0.0;
-    for (int k = 0; k < N_OBSTACLES; k++) v[VR_obstacle_1_force + k] = tip.normal_force[k];
+    site_outputs(v, &tip, jacobian, x);
+    for (int k = 0; k < N_OBSTACLES + N_SPHERES; k++) v[VR_obstacle_1_force + k] = tip.normal_force[k];
 }

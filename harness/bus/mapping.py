@@ -9,7 +9,6 @@ from buscontract.codec import codecs_for
 from buscontract.e2e import e2e_layout
 from harness.fixture_files import read_toml
 
-MAPPING_DIR = Path(__file__).resolve().parents[2] / "fixtures" / "mappings"
 
 
 class MappingError(ValueError):
@@ -26,6 +25,7 @@ class MessageMapping:
 @dataclass(frozen=True)
 class SignalMapping:
     robot: str
+    contract: str                              # the bus contract the messages belong to (buscontract key)
     sensors: tuple[MessageMapping, ...]
     actuators: tuple[MessageMapping, ...]
     timeout_cycles: int
@@ -41,19 +41,20 @@ class SignalMapping:
         return names | set(self.hold) | set(self.hold.values())
 
 
-def load_mapping(robot: str, path: str | Path | None = None) -> SignalMapping:
-    path = Path(path) if path else MAPPING_DIR / f"{robot}.toml"
+def load_mapping(robot: str, path: str | Path, contract: str) -> SignalMapping:
+    """The mapping file of `robot` (its description names it), checked against the `contract`'s messages."""
+    path = Path(path)
     data = read_toml(path, MappingError, f"signal mapping for robot {robot!r}")
-    return parse_mapping(data, robot, str(path))
+    return parse_mapping(data, robot, str(path), contract)
 
 
-def parse_mapping(data: dict, robot: str, source: str) -> SignalMapping:
+def parse_mapping(data: dict, robot: str, source: str, contract: str) -> SignalMapping:
     unknown = set(data) - {"robot", "sensor", "actuator", "safe_state"}
     if unknown:
         raise MappingError(f"{source}: unknown key(s) {', '.join(sorted(unknown))}")
     if data.get("robot") != robot:
         raise MappingError(f"{source}: robot = {data.get('robot')!r}, expected {robot!r}")
-    codecs = codecs_for(robot)
+    codecs = codecs_for(contract)
     sensors = tuple(_message(entry, f"sensor[{i}]", codecs, source) for i, entry in enumerate(data.get("sensor", [])))
     actuators = tuple(_message(entry, f"actuator[{i}]", codecs, source)
                       for i, entry in enumerate(data.get("actuator", [])))
@@ -69,7 +70,7 @@ def parse_mapping(data: dict, robot: str, source: str) -> SignalMapping:
     for name in hold:
         if name not in commanded:
             raise MappingError(f"{source}: safe_state.hold.{name}: not a plant input any actuator message sets")
-    return SignalMapping(robot, sensors, actuators, timeout, hold, source)
+    return SignalMapping(robot, contract, sensors, actuators, timeout, hold, source)
 
 
 def _message(entry: dict, key: str, codecs, source: str) -> MessageMapping:

@@ -14,6 +14,7 @@ from typing import Callable, Iterable, Protocol
 
 import can
 
+from harness.bus import registry
 from harness.bus.confinement import RECESSIVE_BITS_PER_SEQUENCE, ErrorCounters, ErrorState
 from harness.bus.stats import BusStatistics
 from harness.bus.timing import FrameTiming
@@ -79,11 +80,19 @@ class _Node:
 
 class LockstepNetwork:
     """One simulated CAN bus. The runner advances it with `advance(until_ns)`; nodes send and receive through
-    `LockstepBus` endpoints created by `attach(name)`."""
+    `LockstepBus` endpoints created by `attach(name)`, or with a `name`, by python-can's `riglockstep` interface
+    (`can.Bus(interface="riglockstep", channel=name)`) while the network is open.
+
+    `bitrate` is the nominal (arbitration) rate in bit/s: classic frames, FD frames without bit-rate switch, and
+    the arbitration and ACK..intermission fields of FD frames with it run at it, as do error frames and bus-off
+    recovery. `data_bitrate` (bit/s, None = `bitrate`) is the FD data phase rate (from the bit after BRS through
+    the CRC delimiter), used only for frames with `bitrate_switch`.
+    """
 
     def __init__(self, bitrate: int = 1_000_000, data_bitrate: int | None = None, exact_stuffing: bool = True,
                  send_faults: Iterable[SendFault] = (), wire_faults: Iterable[WireFault] = (),
-                 floods: Iterable[FloodSource] = (), load_window_ns: int = 10_000_000, channel: int = 1):
+                 floods: Iterable[FloodSource] = (), load_window_ns: int = 10_000_000, channel: int = 1,
+                 name: str | None = None):
         self.timing = FrameTiming(bitrate, data_bitrate, exact=exact_stuffing)
         self.channel = channel  # the channel number frames carry in logs (BLF stores numbers, not names)
         self.now_ns = 0
@@ -99,24 +108,42 @@ class LockstepNetwork:
         self._endpoints: list = []
         self._in_flight: _Attempt | None = None
         self._sequence = 0
+        self.name = name
+        if name is not None:
+            registry.register(name, self)
 
     # --- topology ----------------------------------------------------------------------------------------
 
     def attach(self, name: str, receive_own_messages: bool = False) -> "LockstepBus":
         from harness.bus.lockstep import LockstepBus
 
+        self.add_node(name, receive_own_messages)
+        return self.add_endpoint(LockstepBus(channel=name, network=self))
+
+    def add_node(self, name: str, receive_own_messages: bool = False) -> None:
+        """A node on the wire, before its endpoint exists (`attach` does both; the riglockstep plugin needs both)."""
         if name in self.nodes:
             raise ValueError(f"lockstep bus: a node named {name!r} is already attached")
         self.nodes[name] = _Node(name, receive_own_messages)
-        endpoint = LockstepBus(channel=name, network=self)
+
+    def add_endpoint(self, endpoint):
+        """Remember an endpoint so `close` shuts it down; returns it."""
         self._endpoints.append(endpoint)
         return endpoint
 
+    def free_node_name(self, prefix: str = "node") -> str:
+        n = 1
+        while f"{prefix}{n}" in self.nodes:
+            n += 1
+        return f"{prefix}{n}"
+
     def close(self) -> None:
-        """Shut every endpoint down (the end of a run)."""
+        """Shut every endpoint down (the end of a run) and stop being reachable by name."""
         for endpoint in self._endpoints:
             endpoint.shutdown()
         self._endpoints.clear()
+        if self.name is not None:
+            registry.unregister(self.name, self)
 
     def detach(self, name: str) -> None:
         node = self.nodes.pop(name, None)
@@ -220,7 +247,11 @@ class LockstepNetwork:
         for fault in self.wire_faults:
             error_bit = fault.bit_error_position(pending.node.name, pending.message, bits, start)
             if error_bit is not None:
-                end = start + round((error_bit + ERROR_FRAME_BITS) * self.timing.bit_ns)
+                if pending.message.is_fd and pending.message.bitrate_switch:   # the error flag: nominal rate again
+                    end = start + round(self.timing.elapsed_ns(pending.message, error_bit)
+                                        + ERROR_FRAME_BITS * self.timing.bit_ns)
+                else:
+                    end = start + round((error_bit + ERROR_FRAME_BITS) * self.timing.bit_ns)
                 return _Attempt(pending, start, end, failed=True)
         return _Attempt(pending, start, start + duration_ns, failed=False)
 

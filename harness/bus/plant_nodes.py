@@ -54,7 +54,7 @@ class SensorPublisher:
     def __init__(self, bus: can.BusABC, mapping: SignalMapping, channels: Sequence[str], values: Sequence[float]):
         self.bus = bus
         self.values = values
-        codecs = codecs_for(mapping.robot)
+        codecs = codecs_for(mapping.contract)
         self._messages = []
         for message in mapping.sensors:
             codec = codecs[message.message]
@@ -116,7 +116,7 @@ class ActuatorReceiver:
         self.bus = bus
         self.inputs = inputs
         self.outputs = outputs
-        codecs = codecs_for(mapping.robot)
+        codecs = codecs_for(mapping.contract)
         self._accepted: dict[int, _Accepted] = {}
         for message in mapping.actuators_for(parameters):
             self._accepted[codecs[message.message].frame_id] = self._accept(codecs[message.message], message,

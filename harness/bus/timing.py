@@ -56,6 +56,16 @@ class FrameTiming:
             self._cache[key] = cached
         return cached
 
+    def elapsed_ns(self, message: can.Message, bits: int) -> float:
+        """Nanoseconds the first `bits` bits of `message` take from its SOF: the data phase of a bit-rate-switched
+        FD frame (the bit after BRS through the CRC delimiter) at the data rate, every other bit at the nominal."""
+        if not (message.is_fd and message.bitrate_switch):
+            return bits * self.bit_ns
+        nominal, data = self._split(message)
+        head = nominal - frame_bits.FD_TAIL_BITS          # SOF..BRS with its stuff bits
+        in_data = min(max(bits - head, 0), data)
+        return (bits - in_data) * self.bit_ns + in_data * self.data_bit_ns
+
     def bits(self, message: can.Message) -> int:
         return self.frame(message)[0]
 

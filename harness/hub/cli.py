@@ -13,7 +13,7 @@ from pathlib import Path
 from buscontract.contract import ContractError, load_database
 from harness.bus.faults import as_frame_filter, build_bus_faults
 from harness.bus.recorder import Recorder
-from harness.hub.core import DEFAULT_PORT, Hub
+from harness.hub.core import DEFAULT_CHANNEL, DEFAULT_PORT, Hub
 
 PROG = "harness bus hub"
 
@@ -39,8 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write every broadcast frame to LOG (.blf, .asc or candump .log)")
     parser.add_argument("--faults", metavar="TOML",
                         help="bus faults to apply: [[fault]] tables as in a test plan (message = DBC message of "
-                             "--robot, kind = drop | reorder | corrupt | frozen | silence, start/end in s of hub time)")
-    parser.add_argument("--robot", default="tendril", help="whose bus contract names the messages (default tendril)")
+                             "--robot, kind = drop | reorder | corrupt | frozen | silence, start/end in s of hub "
+                             f"time); they act on channel {DEFAULT_CHANNEL} (the main bus) only")
+    parser.add_argument("--robot", help="whose bus contract names the --faults messages (needed with --faults)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the faults' random streams (default 0)")
 
 
@@ -55,7 +56,7 @@ def main_hub(args: argparse.Namespace) -> int:
         recorder = Recorder(args.record) if getattr(args, "record", None) else None
         frame_filter = _fault_filter(args) if getattr(args, "faults", None) else None
         hub = Hub(host=host, port=port, slcan=bool(getattr(args, "slcan", False)), frame_filter=frame_filter,
-                  listeners=[recorder] if recorder else [])
+                  listeners=[recorder] if recorder else [], filter_channels=[DEFAULT_CHANNEL])
         hub.open()
     except (ValueError, ContractError) as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
@@ -92,6 +93,8 @@ def main_hub(args: argparse.Namespace) -> int:
 def _fault_filter(args: argparse.Namespace):
     """The hub's frame filter from a TOML file of [[fault]] tables (ValueError subclasses name file and key)."""
     path = Path(args.faults)
+    if not getattr(args, "robot", None):
+        raise ValueError("--faults needs --robot: the robot whose bus contract names the messages")
     try:
         specs = tomllib.loads(path.read_text()).get("fault", [])
     except (OSError, tomllib.TOMLDecodeError) as error:

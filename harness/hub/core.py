@@ -1,8 +1,9 @@
-"""The hub: one broadcast domain for every client, served by one selector loop in one thread.
+"""The hub: one broadcast domain per channel name, served by one selector loop in one thread.
 
-A frame from one client goes, after the optional frame filter, to every other client able to receive it (never
-back to its sender) and to the recording listeners. Frames keep their order per sender. Each client has its own
-bounded send buffer, so a slow client only loses its own frames (counted, logged), never delays the others.
+A frame from one client goes, after the optional frame filter, to every other client on the same channel able to
+receive it (never back to its sender) and to the recording listeners. Frames keep their order per sender. Each
+client has its own bounded send buffer, so a slow client only loses its own frames (counted, logged), never delays
+the others. The SLCAN adapter is on the default channel (`DEFAULT_CHANNEL`, the contract's `can0`).
 """
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from typing import Callable, Iterable, Sequence
 import can
 
 from buscontract.busspec import DEFAULT_HUB_PORT as DEFAULT_PORT  # socketcand's own default, the contract's
+from buscontract.busspec import HUB_CHANNEL as DEFAULT_CHANNEL     # the main bus's channel name (SLCAN is on it)
 
 from harness.hub.address import display, resolve_loopback
 from harness.hub.endpoint import DEFAULT_MAX_BUFFER, Endpoint, EndpointStats
@@ -41,14 +43,16 @@ class Hub:
 
     ``Hub(host, port, slcan, frame_filter, listeners)``: `host` must be a loopback address (ValueError otherwise,
     at construction); `port` 0 picks a free one (read `.port` after `start`). `listeners` are python-can
-    `Listener`s (e.g. `can.BLFWriter`) that see every broadcast frame in the hub's thread; their owner stops them
-    after `stop()`. `start()` runs the loop in a background thread, `run()` in the caller's; `stop()` closes every
-    socket and the pty and joins the thread. Statistics: `stats()`.
+    `Listener`s (e.g. `can.BLFWriter`) that see every broadcast frame of every channel in the hub's thread; their
+    owner stops them after `stop()`. `filter_channels` limits the frame filter to frames on those channels (None:
+    all). `start()` runs the loop in a background thread, `run()` in the caller's; `stop()` closes every socket and
+    the pty and joins the thread. Statistics: `stats()`.
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0, slcan: bool = False,
                  frame_filter: FrameFilter | None = None, listeners: Iterable[can.Listener] = (), *,
-                 max_buffer: int = DEFAULT_MAX_BUFFER, handshake_grace: float = HANDSHAKE_GRACE) -> None:
+                 max_buffer: int = DEFAULT_MAX_BUFFER, handshake_grace: float = HANDSHAKE_GRACE,
+                 filter_channels: Iterable[str] | None = None) -> None:
         self._family, self._address = resolve_loopback(host)
         if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
             raise ValueError(f"port {port!r} is not an integer in 0..65535")
@@ -58,6 +62,7 @@ class Hub:
         self._requested_port = port
         self._want_slcan = slcan
         self._filter = frame_filter
+        self._filter_channels = None if filter_channels is None else frozenset(filter_channels)
         self._listeners = tuple(listeners)
         self.max_buffer = max_buffer
         self.handshake_grace = handshake_grace
@@ -71,6 +76,8 @@ class Hub:
         self._wake_w: socket.socket | None = None
         self._slcan: SlcanEndpoint | None = None
         self._endpoints: list[Endpoint] = []
+        self._by_name: dict[str, Endpoint] = {}
+        self._channel_broadcast: dict[str | None, int] = {}
         self._history: list[EndpointStats] = []
         self._dirty: set[Endpoint] = set()
         self._holding: set[Endpoint] = set()
@@ -113,6 +120,7 @@ class Hub:
             self._selector.register(self._wake_r, selectors.EVENT_READ, self._on_wake)
             if self._want_slcan:
                 self._slcan = SlcanEndpoint(self._new_name("slcan"), self.max_buffer)
+                self._slcan.domain = self._slcan.stats.bus = DEFAULT_CHANNEL
                 self.slcan_path = self._slcan.path
                 self._add(self._slcan)
         except BaseException:
@@ -178,19 +186,27 @@ class Hub:
 
     # --- statistics -------------------------------------------------------------------------------------------------
     def stats(self) -> dict:
-        """A snapshot: totals and, per client name, received/forwarded/dropped/unsupported/rejected frames."""
+        """A snapshot: totals, frames broadcast per channel and, per client name, its channel (`bus`), `fd`, and
+        received/forwarded/dropped/unsupported/rejected frames."""
         with self._lock:
             clients = {s.name: asdict(s) for s in self._history}
             for ep in self._endpoints:
                 clients[ep.name] = dict(asdict(ep.stats), buffered=ep.pending)
+            channels = dict(self._channel_broadcast)
         return {
             "received": self.received,
             "broadcast": self.broadcast,
             "dropped": sum(c["dropped"] for c in clients.values()),
             "filter_errors": self.filter_errors,
             "listener_errors": self.listener_errors,
+            "channels": channels,
             "clients": clients,
         }
+
+    def channel_of(self, client: str) -> str | None:
+        """The channel a connected client (by its name, a frame's `channel` in the hooks) is on; None if unknown."""
+        ep = self._by_name.get(client)
+        return ep.domain if ep is not None else None
 
     # --- the loop ---------------------------------------------------------------------------------------------------
     def _loop(self) -> None:
@@ -262,6 +278,8 @@ class Hub:
         src.stats.received += len(frames)
         self.received += len(frames)
         flt = self._filter
+        if flt is not None and self._filter_channels is not None and src.domain not in self._filter_channels:
+            flt = None
         for msg in frames:
             if flt is None:
                 self._broadcast(src, msg)
@@ -282,6 +300,8 @@ class Hub:
 
     def _broadcast(self, src: Endpoint, msg: can.Message) -> None:
         self.broadcast += 1
+        domain = src.domain
+        self._channel_broadcast[domain] = self._channel_broadcast.get(domain, 0) + 1
         for listener in self._listeners:
             try:
                 listener.on_message_received(msg)
@@ -293,7 +313,7 @@ class Hub:
         encoded: dict = {}
         dirty = self._dirty
         for ep in self._endpoints:
-            if ep is src or not ep.receiving:
+            if ep is src or not ep.receiving or ep.domain != domain:
                 continue
             key = ep.codec_key
             try:
@@ -342,6 +362,7 @@ class Hub:
         self._selector.register(ep.fileno(), selectors.EVENT_READ, ep.on_event)
         with self._lock:
             self._endpoints.append(ep)
+            self._by_name[ep.name] = ep
 
     def _remove(self, ep: Endpoint, reason: str) -> None:
         if ep not in self._endpoints:
@@ -357,6 +378,7 @@ class Hub:
         self._holding.discard(ep)
         with self._lock:
             self._endpoints.remove(ep)
+            self._by_name.pop(ep.name, None)
             self._history.append(ep.stats)
             del self._history[:-HISTORY]
         s = ep.stats

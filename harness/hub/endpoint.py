@@ -24,7 +24,8 @@ class EndpointStats:
     name: str
     kind: str
     peer: str
-    bus: str | None = None          # the channel name a socketcand client opened
+    bus: str | None = None          # the channel (broadcast domain) it is on: the name a socketcand client opened
+    fd: bool = False                # whether it receives CAN FD frames (a socketcand client that sent < rawmode fd >)
     connected: bool = True
     received: int = 0               # frames from this client into the domain (before the frame filter)
     forwarded: int = 0              # frames queued to this client
@@ -49,6 +50,7 @@ class Endpoint:
         self.stats = EndpointStats(name=name, kind=self.kind, peer=peer)
         self.max_buffer = max_buffer
         self.receiving = False          # whether broadcast frames are delivered to it now
+        self.domain: str | None = None  # the channel whose frames it sends and receives (None: not joined yet)
         self.want_write = False         # registered for write readiness (owned by the hub)
         self.hold_until = 0.0           # time.monotonic() at which held frames are released
         self._out = bytearray()

@@ -10,7 +10,8 @@ line (python-can sends one for "no data bit rate"), and frames ``tiiiLdd…``, `
 channel is closed, and frames and ``F`` only while it is open. Unlike a strict LAWICEL adapter, ``C`` on a closed
 channel and ``O``/``L`` on a channel already open in that mode are no-ops answered CR (python-can sends ``C``
 before its first ``O`` and ``O`` twice); ``O`` on a listen-only channel (or ``L`` on an open one) answers BEL.
-CAN FD lines (``d``/``D``/``b``/``B``, ``Y``) answer BEL: the hub carries classic frames only.
+CAN FD lines (``d``/``D``/``b``/``B``, ``Y``) answer BEL: the adapter carries classic frames only (FD frames on its
+channel are counted as unsupported). The adapter is on the hub's default channel.
 Adapter → host, while open: ``tiiiLdd…``/``TiiiiiiiiLdd…``/``riiiL``/``RiiiiiiiiL`` (+ 4 hex digits of
 milliseconds mod 60 000 with ``Z1``) and CR. Error frames have no SLCAN form and are not sent.
 """
@@ -162,7 +163,7 @@ class SlcanEndpoint(Endpoint):
             return
         command = self._commands.get(first)
         if command is None:
-            what = "a CAN FD command (the hub carries classic CAN only)" if line[:1] in b"dDbBY" else "a command"
+            what = "a CAN FD command (the adapter carries classic CAN only)" if line[:1] in b"dDbBY" else "a command"
             self._error(f"{what} {line!r}")
         else:
             command(line)

@@ -17,7 +17,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from harness.scoring import CONTACT_FORCE, episodes_from_mask  # noqa: E402
-from harness.traces import DETECTOR_DIAG, read_table  # noqa: E402
+from harness.traces import read_table  # noqa: E402
+from harness.truth import largest_site_force  # noqa: E402
 
 STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }
@@ -40,8 +41,7 @@ def _svg(figure) -> str:
 
 def _contact_windows(traces: dict[str, np.ndarray], step: float) -> list[tuple[float, float]]:
     time = traces["time"]
-    force = np.linalg.norm(np.stack([traces[f"truth.F_contact_{a}"] + traces[f"truth.F_external_{a}"]
-                                     for a in "xyz"], axis=1), axis=1)
+    force = largest_site_force(traces)
     return [(time[a], time[b]) for a, b in episodes_from_mask(time, force > CONTACT_FORCE, step)]
 
 
@@ -53,9 +53,7 @@ def _shade(axis, windows) -> None:
 def _force_plot(traces, windows, detections) -> str:
     figure, axis = plt.subplots(figsize=(10, 2.6))
     time = traces["time"]
-    force = np.linalg.norm(np.stack([traces[f"truth.F_contact_{a}"] + traces[f"truth.F_external_{a}"]
-                                     for a in "xyz"], axis=1), axis=1)
-    axis.plot(time, force, color="#333", lw=0.8, label="|F| truth (contact + pulse)")
+    axis.plot(time, largest_site_force(traces), color="#333", lw=0.8, label="|F| truth (contact + pulse)")
     _shade(axis, windows)
     for detector, times in detections.items():
         axis.plot(times, [0.0] * len(times), "v", ms=7, label=f"{detector} detections")
@@ -66,9 +64,9 @@ def _force_plot(traces, windows, detections) -> str:
     return _svg(figure)
 
 
-def _detector_plot(detector: str, traces, baseline, windows, true_positives, threshold) -> str | None:
-    column = f"diag.{DETECTOR_DIAG.get(detector, '')}"
-    if column not in traces or np.all(np.isnan(traces[column])):
+def _detector_plot(detector: str, column: str | None, traces, baseline, windows, true_positives,
+                   threshold) -> str | None:
+    if column is None or column not in traces or np.all(np.isnan(traces[column])):
         return None
     figure, axis = plt.subplots(figsize=(10, 2.6))
     if baseline is not None and column in baseline:
@@ -161,10 +159,12 @@ def render_report(result: dict[str, Any], traces: dict[str, np.ndarray] | None,
         parts.append("<h2>Contact and detections</h2><div class=figure>" +
                      _force_plot(traces, windows, detections) + "</div>")
         thresholds = (result.get("dut") or {}).get("thresholds", {})
+        columns = (result.get("dut") or {}).get("diag_columns", {})
         for detector in sorted({e["detector"] for e in result["events"]} | set(thresholds)):
             true_positives = [e["t_detected"] for e in result["events"] if e["detector"] == detector
                               and e["t_true"] is not None and e["t_detected"] is not None]
-            plot = _detector_plot(detector, traces, baseline, windows, true_positives, thresholds.get(detector))
+            plot = _detector_plot(detector, columns.get(detector), traces, baseline, windows, true_positives,
+                                  thresholds.get(detector))
             if plot:
                 parts.append(f"<h2>Detector {html.escape(detector)}</h2><div class=figure>{plot}</div>")
     bus = {m["name"]: m["value"] for m in result["measurements"] if m["name"].startswith(("bus.", "safety."))}

@@ -2,33 +2,23 @@
 exported as JSON Schema by `harness plan schema`. SI floats throughout; unknown keys are errors."""
 from __future__ import annotations
 
-import math
-from typing import Annotated, Any, ClassVar, Literal, Union
+from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
 
-Vector3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-PLANTS = ("tendril", "octarm", "arm")
+from harness.obstacles import OBSTACLE_KINDS
+from harness.obstacles.plate import PlateImpact
+from harness.plan.fields import Strict, Vector3, unit_vector
+
 GOALS = ("hold", "move_to", "circumnutation", "trajectory", "tap", "surface_follow", "enable", "estop")
 OPS = ("<", "<=", "==", ">=", ">")
-
-
-class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-def _unit_vector(value: list[float], what: str) -> list[float]:
-    norm = math.sqrt(sum(c * c for c in value))
-    if not norm > 0.0:
-        raise ValueError(f"{what} must not be the zero vector")
-    if abs(norm - 1.0) > 1e-6:
-        raise ValueError(f"{what} must be a unit vector (its norm is {norm:.6g})")
-    return value
+GoalValue = Union[float, list[float], str]
 
 
 class PlanSection(Strict):
     name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", description="plan name (also its output folder)")
-    plant: Literal["tendril", "octarm", "arm"]
+    plant: str = Field(pattern=r"^[a-z][a-z0-9_]*$",
+                       description="robot name: its description fixtures/robots/<plant>.toml (or HARNESS_ROBOT_PATH)")
     duration: float = Field(gt=0.0, le=3600.0, description="simulated seconds")
     step: float = Field(0.001, gt=0.0, le=0.01, description="communication step h [s]")
     seed: int = Field(0, ge=0, description="seeds every random stream (with the stream's own name)")
@@ -36,7 +26,10 @@ class PlanSection(Strict):
     dut_phase: float = Field(0.0005, gt=0.0, description="when the DUT steps within a step [s]")
     window: float = Field(0.1, gt=0.0, description="W: a detection within [onset, onset + W] is a true positive [s]")
     baseline: bool = Field(False, description="also run without impacts and obstacles (a no-contact baseline)")
-    bitrate: int = Field(1_000_000, gt=0, description="main-bus bitrate of the lockstep bus [bit/s]")
+    bitrate: int | None = Field(None, gt=0, description="main-bus (nominal) bitrate of the lockstep bus [bit/s]; "
+                                                        "default: the robot's")
+    data_bitrate: int | None = Field(None, gt=0, description="CAN FD data-phase bitrate [bit/s]; default: the "
+                                                             "robot's (none: classic CAN)")
     exact_stuffing: bool = Field(True, description="exact stuff bits (True) or the worst case (fast mode)")
 
     @model_validator(mode="after")
@@ -62,33 +55,47 @@ class TapMode(Strict):
     count: int = Field(0, ge=0, le=254, description="taps per contact (0 = until the run ends)")
 
 
-class OperatorSection(Strict):
-    """The operator's goal and its parameters (each goal needs its own; see `required`)."""
+class OperatorSection(BaseModel):
+    """The operator's goal. Its parameters are the other keys: each fills the goal message's DBC signals whose
+    GoalParameter attribute names it (a vector fills them in signal order); the loader checks them against the
+    robot's bus contract."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
 
     goal: Literal[GOALS] = "hold"  # type: ignore[valid-type]
-    enable: bool = Field(True, description="send GoalEnable at the start")
-    theta: list[float] | None = Field(None, min_length=2, max_length=2, description="hold / move_to bend [rad]")
-    duration: float | None = Field(None, ge=0.0, description="move_to: time to reach theta [s]")
-    bend: float | None = Field(None, ge=0.0, le=math.pi, description="circumnutation: tip-circle bend [rad]")
-    period: float | None = Field(None, gt=0.0, description="circumnutation: period [s]; tap: tap period [s]")
-    direction: Literal["counterclockwise", "clockwise"] = "counterclockwise"
-    depth: float | None = Field(None, ge=0.0, description="tap: how far past the contact to push [rad]")
-    count: int | None = Field(None, ge=0, le=255, description="tap: number of taps (0 = until the run ends)")
-    setpoints: list[list[float]] | None = Field(None, description="trajectory: [[t, theta_x, theta_y], ...]")
+    enable: bool = Field(True, description="send the enable goal at the start")
     at: float = Field(0.0, ge=0.0, description="when the goal is sent [s]")
-    tap: TapMode | None = Field(None, description="also switch tap mode on (with a motion goal)")
-
-    required: ClassVar[dict[str, tuple[str, ...]]] = {
-        "hold": ("theta",), "move_to": ("theta", "duration"), "circumnutation": ("bend", "period"),
-        "trajectory": ("setpoints",), "tap": ("depth", "period"),
-    }
+    setpoints: list[list[float]] | None = Field(
+        None, description="a streamed goal (trajectory): [[t, value, ...], ...], values in the goal message's "
+                          "parameter order, linear between points")
+    tap: dict[str, GoalValue] | None = Field(None, description="also send the tap goal with these parameters "
+                                                               "(tap mode beside a motion goal)")
 
     @model_validator(mode="after")
-    def _goal_parameters(self) -> "OperatorSection":
-        missing = [key for key in self.required.get(self.goal, ()) if getattr(self, key) is None]
-        if missing:
-            raise ValueError(f"goal {self.goal!r} needs {', '.join(missing)}")
+    def _parameter_types(self) -> "OperatorSection":
+        for key, value in (self.model_extra or {}).items():
+            _goal_value(key, value)
+        for key, value in (self.tap or {}).items():
+            _goal_value(f"tap.{key}", value)
+        if self.setpoints is not None:
+            if not self.setpoints or any(len(row) < 2 for row in self.setpoints):
+                raise ValueError("setpoints must be [[t, value, ...], ...] with at least one value per row")
+            times = [row[0] for row in self.setpoints]
+            if any(b <= a for a, b in zip(times, times[1:])):
+                raise ValueError("setpoint times must increase")
         return self
+
+    @property
+    def parameters(self) -> dict[str, GoalValue]:
+        return dict(self.model_extra or {})
+
+
+def _goal_value(key: str, value: object) -> None:
+    numbers = value if isinstance(value, list) else [value]
+    if isinstance(value, str):
+        return
+    if not numbers or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in numbers):
+        raise ValueError(f"goal parameter {key} must be a number, a list of numbers or a value name, not {value!r}")
 
 
 class PulseImpact(Strict):
@@ -100,39 +107,13 @@ class PulseImpact(Strict):
     peak_force: float = Field(gt=0.0, description="[N]")
     direction: Vector3 = Field(description="unit vector, base frame")
     profile: Literal["half-sine", "rect"] = "half-sine"
-    where: Literal["tip"] = "tip"
+    where: str | None = Field(None, description="contact site the pulse acts on (the robot description's names; "
+                                                "default: its first site)")
 
     @field_validator("direction")
     @classmethod
     def _unit(cls, value: list[float]) -> list[float]:
-        return _unit_vector(value, "direction")
-
-
-class PlateImpact(Strict):
-    """A plate moving into the robot: a half-space whose offset along its normal follows a piecewise-linear path;
-    the force comes from the FMU's contact model."""
-
-    kind: Literal["plate"]
-    normal: Vector3 = Field(description="unit normal of the plate face, pointing into free space (at the robot)")
-    path: list[Annotated[list[float], Field(min_length=2, max_length=2)]] = Field(
-        min_length=2, description="[[t, offset], ...]: plate face at normal.x = offset [s, m]; linear between")
-    stiffness: float = Field(2000.0, gt=0.0, description="Hunt-Crossley k_c [N/m]")
-    damping: float = Field(0.3, ge=0.0, description="Hunt-Crossley alpha_HC [s/m]")
-
-    @field_validator("normal")
-    @classmethod
-    def _unit(cls, value: list[float]) -> list[float]:
-        return _unit_vector(value, "normal")
-
-    @field_validator("path")
-    @classmethod
-    def _increasing(cls, value: list[list[float]]) -> list[list[float]]:
-        times = [point[0] for point in value]
-        if any(b <= a for a, b in zip(times, times[1:])):
-            raise ValueError("path times must increase")
-        if times[0] < 0:
-            raise ValueError("path times must not be negative")
-        return value
+        return unit_vector(value, "direction")
 
 
 def _impact_kind(value: Any) -> str:
@@ -146,83 +127,15 @@ Impact = Annotated[Union[Annotated[PulseImpact, Tag("pulse")], Annotated[PlateIm
                                  custom_error_message="kind must be 'pulse' (the default) or 'plate'")]
 
 
-class ObstacleBase(Strict):
-    stiffness: float = Field(2000.0, gt=0.0, description="Hunt-Crossley k_c [N/m]")
-    damping: float = Field(0.3, ge=0.0, description="Hunt-Crossley alpha_HC [s/m]")
+def _obstacle_kind(value: Any) -> str:
+    kind = value.get("kind") if isinstance(value, dict) else getattr(value, "kind", None)
+    return kind if kind in OBSTACLE_KINDS else "unknown"
 
 
-class PlaneObstacle(ObstacleBase):
-    """A fixed wall: the half-space normal.x < offset is solid."""
-
-    kind: Literal["plane"]
-    normal: Vector3 = Field(description="unit normal into free space")
-    offset: float = Field(description="the wall is at normal.x = offset [m]")
-
-    @field_validator("normal")
-    @classmethod
-    def _unit(cls, value: list[float]) -> list[float]:
-        return _unit_vector(value, "normal")
-
-
-FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
-
-
-class BoxObstacle(ObstacleBase):
-    """The robot inside a box: one inward-facing wall per face except the open ones."""
-
-    kind: Literal["box"]
-    center: Vector3 = Field(description="box centre, base frame [m]")
-    size: Vector3 = Field(description="inner edge lengths along x, y, z [m]")
-    open: list[Literal[FACES]] = Field(default_factory=lambda: ["-z"],  # type: ignore[valid-type]
-                                       description="faces without a wall (default -z: the robot enters there)")
-
-    @field_validator("size")
-    @classmethod
-    def _positive(cls, value: list[float]) -> list[float]:
-        if min(value) <= 0:
-            raise ValueError("size must be positive along every axis")
-        return value
-
-
-class SphereObstacle(ObstacleBase):
-    kind: Literal["sphere"]
-    center: Vector3
-    radius: float = Field(gt=0.0)
-
-
-class FlapObstacle(ObstacleBase):
-    """A hinged flap (paper 1's taped box lid): shut until the normal force on it exceeds `hold_force`, then it
-    swings about its hinge as a damped rotor pulled back towards `rest_angle` and can strike the robot."""
-
-    kind: Literal["flap"]
-    hinge: Vector3 = Field(description="a point on the hinge line, base frame [m]")
-    axis: Vector3 = Field(description="unit hinge axis; a positive angle turns the flap by the right-hand rule")
-    normal: Vector3 = Field(description="unit normal of the shut flap, into free space (towards the robot)")
-    hold_force: float = Field(gt=0.0, description="normal force that breaks the tape [N]")
-    inertia: float = Field(2e-4, gt=0.0, description="flap inertia about the hinge [kg m^2]")
-    spring: float = Field(0.05, ge=0.0, description="torsional spring towards rest_angle [N m/rad]")
-    hinge_damping: float = Field(1e-3, ge=0.0, description="hinge damping [N m s/rad]")
-    rest_angle: float = Field(0.0, description="angle the spring pulls towards after release [rad]")
-
-    @field_validator("axis", "normal")
-    @classmethod
-    def _unit(cls, value: list[float]) -> list[float]:
-        return _unit_vector(value, "axis/normal")
-
-
-Obstacle = Annotated[Union[PlaneObstacle, BoxObstacle, SphereObstacle, FlapObstacle], Field(discriminator="kind")]
-
-
-class ArmObject(Strict):
-    material: Literal["sponge", "rubber_sponge", "rubber", "wood", "aluminium"] | None = None
-    stiffness: float | None = Field(None, gt=0.0)
-    placement: dict[str, Any] = Field(default_factory=dict)
-
-    @model_validator(mode="after")
-    def _one_of(self) -> "ArmObject":
-        if (self.material is None) == (self.stiffness is None):
-            raise ValueError("give exactly one of material or stiffness")
-        return self
+#: The obstacle union, built from the registry: each kind owns its schema (harness/obstacles/<kind>.py).
+Obstacle = Annotated[Union[tuple(Annotated[cls.Spec, Tag(kind)] for kind, cls in OBSTACLE_KINDS.items())],
+                     Discriminator(_obstacle_kind, custom_error_type="obstacle_kind",
+                                   custom_error_message=f"kind must be one of {', '.join(OBSTACLE_KINDS)}")]
 
 
 class Fault(BaseModel):
@@ -292,7 +205,6 @@ class Plan(Strict):
     operator: OperatorSection = Field(default_factory=lambda: OperatorSection(goal="enable"))
     impact: list[Impact] = Field(default_factory=list)
     obstacle: list[Obstacle] = Field(default_factory=list)
-    object: list[ArmObject] = Field(default_factory=list)
     fault: list[Fault] = Field(default_factory=list)
     dut: DutSection = Field(default_factory=DutSection)
     golden: GoldenSection | None = None

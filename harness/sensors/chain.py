@@ -10,7 +10,6 @@ from harness.bus.faults import seeded_random
 from harness.fixture_files import read_toml
 from harness.sensors.kinds import SENSOR_KINDS, Quantiser, SensorElement, SensorSpecError
 
-SENSOR_DIR = Path(__file__).resolve().parents[2] / "fixtures" / "sensors"
 SPEC_KEYS = {"unit", "range", "resolution", "noise", "nonlinearity", "full_scale"}
 
 
@@ -28,8 +27,9 @@ class SensorSpec:
     source: str
 
 
-def load_sensor_spec(robot: str, path: str | Path | None = None) -> SensorSpec:
-    path = Path(path) if path else SENSOR_DIR / f"{robot}.toml"
+def load_sensor_spec(robot: str, path: str | Path) -> SensorSpec:
+    """The sensor specification of `robot` (its description names the file)."""
+    path = Path(path)
     data = read_toml(path, SensorSpecError, f"sensor specification for robot {robot!r}")
     channels = {}
     for name, settings in data.get("channel", {}).items():

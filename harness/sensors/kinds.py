@@ -11,7 +11,7 @@ from typing import ClassVar
 from harness.registry import registrar
 
 SENSOR_KINDS: dict[str, type["SensorElement"]] = {}
-NS = 1e-9
+S_PER_NS = 1e-9
 
 
 class SensorSpecError(ValueError):
@@ -82,9 +82,9 @@ class Drift(SensorElement):
 
     def transform(self, t_ns, value):
         if self.params["random_walk"] and self._last_ns is not None:
-            self._walk += self.rng.gauss(0.0, self.params["random_walk"] * math.sqrt((t_ns - self._last_ns) * NS))
+            self._walk += self.rng.gauss(0.0, self.params["random_walk"] * math.sqrt((t_ns - self._last_ns) * S_PER_NS))
         self._last_ns = t_ns
-        return value + self.params["rate"] * (t_ns - self.start_ns) * NS + self._walk
+        return value + self.params["rate"] * (t_ns - self.start_ns) * S_PER_NS + self._walk
 
 
 @register_sensor_kind("nonlinearity")

@@ -1,0 +1,59 @@
+"""Building blocks of the plan schema shared by its sections and by the obstacle kinds that own their own schema:
+the strict base model, 3-vectors and the unit-vector check."""
+from __future__ import annotations
+
+import functools
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+Vector3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def unit_vector(value: list[float], what: str) -> list[float]:
+    norm = math.sqrt(sum(c * c for c in value))
+    if not norm > 0.0:
+        raise ValueError(f"{what} must not be the zero vector")
+    if abs(norm - 1.0) > 1e-6:
+        raise ValueError(f"{what} must be a unit vector (its norm is {norm:.6g})")
+    return value
+
+
+MATERIALS_FILE = Path(__file__).resolve().parents[2] / "fixtures" / "materials.toml"
+DEFAULT_STIFFNESS, DEFAULT_DAMPING = 2000.0, 0.3       # MODELS.md §4a tip contact
+
+
+@functools.lru_cache(maxsize=1)
+def materials() -> dict[str, dict[str, float]]:
+    """Object materials by name (fixtures/materials.toml): their Hunt-Crossley stiffness and damping."""
+    return tomllib.loads(MATERIALS_FILE.read_text())
+
+
+class ContactSurface(Strict):
+    """What every obstacle's surface has: its Hunt-Crossley constants, given directly or by naming a material."""
+
+    material: str | None = Field(None, description="an object material of fixtures/materials.toml, instead of "
+                                                   "stiffness and damping")
+    stiffness: float = Field(DEFAULT_STIFFNESS, gt=0.0, description="Hunt-Crossley k_c [N/m]")
+    damping: float = Field(DEFAULT_DAMPING, ge=0.0, description="Hunt-Crossley alpha_HC [s/m]")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _material(cls, data: Any) -> Any:
+        if not isinstance(data, dict) or data.get("material") is None:
+            return data
+        name = data["material"]
+        table = materials()
+        if name not in table:
+            raise ValueError(f"material {name!r} is not one of {', '.join(table)}")
+        given = [key for key in ("stiffness", "damping") if key in data]
+        if given:
+            raise ValueError(f"give material or {' and '.join(given)}, not both")
+        return {**data, **table[name]}

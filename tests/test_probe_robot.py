@@ -1,0 +1,90 @@
+"""A robot defined only in test data runs end to end through the rig: the Probe (tests/robots/probe/: its FMU built
+here from the shared FMI layer, its DBC, mapping, sensor spec and robot description), stepped with pulses, a
+sphere and a wall, scored against its own truth, with the generic reference node as its DUT. Nothing in harness/
+or buscontract/ knows it."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+
+from harness.outputs.sinks import write_outputs
+from harness.plan.loader import PlanError, load_plan_data
+from harness.runner import RunOptions, run_plan
+
+PROBE = Path(__file__).resolve().parent / "robots" / "probe"
+CONTRACT = str(PROBE / "probe.dbc")
+DUT = {"node": "harness.reference:ThresholdNode",
+       "config": {"contract": CONTRACT, "message": "ProbePosition", "signal": "pos_x", "mode": "deviation",
+                  "threshold": 5e-4, "detector": "bump", "refractory": 0.6,
+                  "command_message": "ForceCommand", "command": [0.0, 0.0, 0.0]}}
+# A 2 N, 20 ms half-sine gives the 0.2 kg mass 25.5 mN s: 0.13 m/s, an excursion of v/omega = 2.8 mm at
+# omega = sqrt(400/0.2) = 44.7 rad/s. The sphere's surface sits 2 mm out along +x, so the first pulse (+x) drives the
+# mass into it a quarter period later (35 ms: one truth episode with the pulse); the second (-x) into the wall 2 mm
+# out along -x. The ringing decays by e in 1/(zeta omega) = 0.2 s, inside the node's 0.6 s refractory time.
+PLAN = {
+    "plan": {"name": "probe-bumps", "plant": "probe", "duration": 2.0, "seed": 3},
+    "operator": {"goal": "hold", "position": [0.0, 0.0, 0.0]},
+    "impact": [{"t": 0.5, "duration": 0.02, "peak_force": 2.0, "direction": [1.0, 0.0, 0.0], "where": "mass"},
+               {"t": 1.4, "duration": 0.02, "peak_force": 2.0, "direction": [-1.0, 0.0, 0.0]}],
+    "obstacle": [{"kind": "sphere", "center": [0.052, 0.0, 0.0], "radius": 0.05, "material": "rubber"},
+                 {"kind": "plane", "normal": [1.0, 0.0, 0.0], "offset": -0.002, "stiffness": 3000.0}],
+    "dut": DUT,
+    "expect": [{"metric": "bump.recall", "op": ">=", "value": 1.0},
+               {"metric": "bump.false_alarms", "op": "==", "value": 0.0},
+               {"metric": "truth.episodes", "op": "==", "value": 2.0}],
+}
+
+
+@pytest.fixture
+def probe_robot(probe_fmu_dir, monkeypatch):
+    monkeypatch.setenv("HARNESS_FMU_PATH", str(probe_fmu_dir))
+    monkeypatch.setenv("HARNESS_ROBOT_PATH", str(PROBE / "robots"))
+
+
+def test_the_probe_runs_end_to_end(probe_robot, tmp_path):
+    loaded = load_plan_data(PLAN, "probe-bumps.toml")
+    assert loaded.robot.sites == ("mass",) and loaded.interface.spheres.count == 1
+    result = run_plan(loaded, RunOptions(out_dir=str(tmp_path)))
+    assert result.verdict == "pass", result.reason
+    folder = write_outputs(result, tmp_path)
+    report = (folder / "report.html").read_text()
+    assert "Contact and detections" in report and "bump detections" in report   # no diag channel: one figure
+    detections = [e for e in result.events if e["detector"] == "bump"]
+    assert [e["t_true"] for e in detections] == pytest.approx([0.5, 1.4], abs=2e-3)   # truth onsets: |F| > 0.05 N
+    assert all(0 < e["latency"] < 0.03 for e in detections)
+    with can.BLFReader(str(folder / "can.blf")) as log:
+        ids = {m.arbitration_id for m in log}
+    assert {0x020, 0x100, 0x200, 0x301, 0x400, 0x401, 0x430} <= ids   # SYNC, command, sensor, goal, events, beat
+
+
+def test_the_probe_meets_its_obstacles_through_the_fmu_slots(probe_robot):
+    from harness.runner import execute_plan
+
+    loaded = load_plan_data({**PLAN, "expect": []}, "probe-bumps.toml")
+    traces = execute_plan(loaded, RunOptions()).traces
+    time = traces["time"]
+    sphere, wall = traces["truth.sphere_1_force"], traces["truth.obstacle_1_force"]
+    assert sphere.max() > 0.1 and wall.max() > 0.1
+    assert 0.5 < time[np.argmax(sphere > 0)] < 0.6 and 1.4 < time[np.argmax(wall > 0)] < 1.5
+    # the sphere's force is the rubber's Hunt-Crossley law at the penetration the truth reports
+    peak = int(np.argmax(sphere))
+    position = np.array([traces[f"truth.pos_{a}"][peak] for a in "xyz"])
+    depth = 0.05 - np.linalg.norm(position - np.array([0.052, 0.0, 0.0]))
+    rate = -(traces["truth.pos_x"][peak + 1] - traces["truth.pos_x"][peak - 1]) / 0.002
+    assert sphere[peak] == pytest.approx(7224.0 * depth * (1 + 1.5 * 0.2 * rate), rel=0.02, abs=2e-3)
+
+
+@pytest.mark.parametrize("change,message", [
+    ({"expect": [{"metric": "lw.recall", "op": ">=", "value": 1.0}]}, "no producer computes 'lw.recall'"),
+    ({"operator": {"goal": "circumnutation", "bend": 0.5, "period": 2.0}}, "not a goal of the probe"),
+    ({"operator": {"goal": "hold", "theta": [0.1, 0.2]}}, "no parameter 'theta'"),
+    ({"impact": [{"t": 0.5, "duration": 0.02, "peak_force": 2.0, "direction": [1.0, 0.0, 0.0], "where": "tip"}]},
+     "'tip' is not a contact site of the probe"),
+    ({"obstacle": [{"kind": "sphere", "center": [0.0, 0.0, 0.1], "radius": 0.05}] * 2}, "the probe FMU has 1"),
+])
+def test_the_probe_plans_are_checked_against_its_own_data(probe_robot, change, message):
+    with pytest.raises(PlanError, match=message):
+        load_plan_data({**PLAN, **change}, "bad.toml")
