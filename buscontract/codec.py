@@ -10,10 +10,11 @@ import struct
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
+import can
 from cantools.database.can import Database, Message, Signal
 from cantools.database.conversion import BaseConversion, IdentityConversion, LinearIntegerConversion
 
-from buscontract.contract import load_database
+from buscontract.contract import dbc_attribute, load_database
 
 Number = int | float
 
@@ -300,6 +301,8 @@ class MessageCodec:
         self.length: int = message.length
         self.is_extended_frame: bool = message.is_extended_frame
         self.is_fd: bool = message.is_fd
+        #: CAN FD frames switch to the data bitrate unless the DBC's CANFD_BRS attribute says "0"
+        self.bitrate_switch: bool = message.is_fd and str(dbc_attribute(message, "CANFD_BRS", "1")) == "1"
         self.strict = strict
         self.layouts: tuple[SignalLayout, ...] = tuple(signal_layout(s, message.length) for s in message.signals)
         self.signal_names: tuple[str, ...] = tuple(f.name for f in self.layouts)
@@ -317,6 +320,11 @@ class MessageCodec:
         self.encode_raw: Callable[[Sequence[Number]], bytes] = namespace["encode_raw"]
         self.decode: Callable[[bytes], tuple[Number, ...]] = namespace["decode"]
         self.decode_raw: Callable[[bytes], tuple[Number, ...]] = namespace["decode_raw"]
+
+    def frame(self, data: bytes) -> can.Message:
+        """A python-can frame of this message carrying `data`, with the DBC's id format, FD and BRS flags."""
+        return can.Message(arbitration_id=self.frame_id, data=data, is_extended_id=self.is_extended_frame,
+                           is_fd=self.is_fd, bitrate_switch=self.bitrate_switch, check=False)
 
     def index(self, signal: str) -> int:
         """Position of a signal in the value tuples."""

@@ -95,24 +95,23 @@ def dbc_attribute(item: Message | Signal, name: str, default: object = None) -> 
     return attribute.value
 
 
-@functools.lru_cache(maxsize=None)
-def diag_signals(contract: str) -> dict[str, str]:
-    """Detector id -> the diag signal carrying its output each sample (DetectorId attributes of the diag DBC), in
-    signal order; empty when the contract has no diag DBC."""
+def _diag_attribute_table(contract: str, attribute: str) -> dict[str, str]:
+    """Attribute value -> signal name over the contract's diag DBC (empty without one), in signal order."""
     try:
         database = load_database(contract, diag=True)
     except ContractError:
         return {}
-    return {str(dbc_attribute(s, "DetectorId")): s.name for m in database.messages for s in m.signals
-            if dbc_attribute(s, "DetectorId", "")}
+    return {str(dbc_attribute(s, attribute)): s.name for m in database.messages for s in m.signals
+            if dbc_attribute(s, attribute, "")}
+
+
+@functools.lru_cache(maxsize=None)
+def diag_signals(contract: str) -> dict[str, str]:
+    """Detector id -> the diag signal carrying its output each sample (DetectorId attributes of the diag DBC)."""
+    return _diag_attribute_table(contract, "DetectorId")
 
 
 @functools.lru_cache(maxsize=None)
 def detector_flags(contract: str) -> dict[str, str]:
     """Detector id -> the diag signal flagging its output above threshold (DetectorFlag attributes)."""
-    try:
-        database = load_database(contract, diag=True)
-    except ContractError:
-        return {}
-    return {str(dbc_attribute(s, "DetectorFlag")): s.name for m in database.messages for s in m.signals
-            if dbc_attribute(s, "DetectorFlag", "")}
+    return _diag_attribute_table(contract, "DetectorFlag")

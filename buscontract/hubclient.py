@@ -18,6 +18,7 @@ import can
 from can import CanProtocol
 
 from buscontract.busspec import DEFAULT_HUB_HOST, DEFAULT_HUB_PORT, HUB_CHANNEL
+from buscontract.socketcand_wire import take_elements
 
 log = logging.getLogger(__name__)
 
@@ -141,25 +142,11 @@ class HubBus(can.BusABC):
         if not data:
             self._eof = True
             return False
-        buf = self._in
-        buf += data
-        find = buf.find
-        pos = 0
-        while True:
-            start = find(b"<", pos)
-            if start < 0:
-                pos = len(buf)
-                break
-            end = find(b">", start + 1)
-            if end < 0:                         # the rest arrives with a later read: wait for it, quietly
-                pos = start
-                break
-            self._element(bytes(buf[start + 1:end]).split())
-            pos = end + 1
-        if pos:
-            del buf[:pos]
-        if len(buf) > MAX_ELEMENT:
-            buf.clear()
+        self._in += data
+        elements, overlong = take_elements(self._in, MAX_ELEMENT)   # a split element waits, quietly
+        for tokens in elements:
+            self._element(tokens)
+        if overlong:
             self._malformed(f"an element longer than {MAX_ELEMENT} bytes")
         return True
 

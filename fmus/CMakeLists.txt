@@ -6,4 +6,4 @@ set(FMU_OUTPUT_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../build/fmus" CACHE PATH "where
 include(cmake/AddFmu.cmake)
 
 add_fmu(${CMAKE_CURRENT_SOURCE_DIR}/tendril IDENTIFIER Tendril
-        SOURCES model.c HEADERS model_config.h PHYSICS cc_section contact pulse)
+        SOURCES model.c HEADERS model_config.h PHYSICS cc_section contact pulse site)

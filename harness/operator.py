@@ -39,8 +39,7 @@ class OperatorNode:
         return sender.encode(tuple(physical[name] for name in sender.data_signals))
 
     def _send(self, goal: str, data: bytes) -> None:
-        self.bus.send(can.Message(arbitration_id=self.goals[goal].message.frame_id, data=data,
-                                  is_extended_id=False, check=False))
+        self.bus.send(self._senders[goal].codec.frame(data))
 
     def step(self, now_ns: int) -> None:
         if now_ns == 0 and self.goal.enable and "enable" in self._frames:

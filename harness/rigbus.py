@@ -119,7 +119,9 @@ class ExternalRig:
     def _log(self, message: can.Message) -> None:
         stamped = can.Message(timestamp=timestamp_of(self.now_ns), arbitration_id=message.arbitration_id,
                               is_extended_id=message.is_extended_id, is_error_frame=message.is_error_frame,
-                              dlc=message.dlc, data=message.data, channel=1, check=False)
+                              dlc=message.dlc, data=message.data, is_fd=message.is_fd,
+                              bitrate_switch=message.bitrate_switch,
+                              error_state_indicator=message.error_state_indicator, channel=1, check=False)
         for listener in self.listeners:
             listener(stamped)
 

@@ -260,7 +260,7 @@ class Run:
         # over a hub or a real interface send order is delivery order, so SYNC closes the step's frames and a DUT
         # process stepping on it sees step n's frames in step n, as the in-process DUT does
         sync, sync_frame = self.sync.frame(t_ns)
-        rig.buses["sync"].send(_frame(self.sync_convention.sync.frame_id, sync_frame))
+        rig.buses["sync"].send(self.sync_convention.sync.frame(sync_frame))
         rig.advance(t_ns + self.phase_ns)
         if self.dut is not None:
             self.dut.step(t_ns + self.phase_ns)
@@ -368,12 +368,6 @@ class Run:
 
 def _ignore(*args) -> None:
     """An observer's missing callback."""
-
-
-def _frame(arbitration_id: int, data: bytes):
-    import can
-
-    return can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=False, check=False)
 
 
 def execute_plan(loaded, options: RunOptions) -> RunRecord:

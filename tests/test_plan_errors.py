@@ -1,4 +1,4 @@
-"""Bad plans get one line naming file, key and reason, and exit 2 — never a traceback (30 cases), and the plan
+"""Bad plans get one line naming file, key and reason, and exit 2 — never a traceback (44 cases), and the plan
 schema exports as JSON Schema."""
 from __future__ import annotations
 

@@ -88,3 +88,57 @@ def test_the_probe_meets_its_obstacles_through_the_fmu_slots(probe_robot):
 def test_the_probe_plans_are_checked_against_its_own_data(probe_robot, change, message):
     with pytest.raises(PlanError, match=message):
         load_plan_data({**PLAN, **change}, "bad.toml")
+
+
+def fd_probe(folder: Path, data_bitrate: int) -> str:
+    """The probe with its position frame on CAN FD with bit-rate switch, as a robot of its own (`probe_fd`) whose
+    description gives the data bitrate; returns its contract path."""
+    text = (PROBE / "probe.dbc").read_text()
+    for anchor, addition in (
+            ('BA_DEF_ SG_  "GenSigStartValue" FLOAT -1e+100 1e+100;\n',
+             'BA_DEF_ BO_  "VFrameFormat" ENUM  "StandardCAN","ExtendedCAN","reserved","J1939PG","reserved",'
+             '"reserved","reserved","reserved","reserved","reserved","reserved","reserved","reserved","reserved",'
+             '"StandardCAN_FD","ExtendedCAN_FD";\nBA_DEF_ BO_  "CANFD_BRS" ENUM  "0","1";\n'),
+            ('BA_DEF_DEF_  "GenSigStartValue" 0;\n', 'BA_DEF_DEF_  "VFrameFormat" "StandardCAN";\n'
+                                                     'BA_DEF_DEF_  "CANFD_BRS" "1";\n'),
+            ('BA_ "E2EDataId" BO_ 512 3003;\n', 'BA_ "VFrameFormat" BO_ 512 14;\nBA_ "CANFD_BRS" BO_ 512 1;\n')):
+        assert anchor in text
+        text = text.replace(anchor, anchor + addition)
+    contract = folder / "probe_fd.dbc"
+    contract.write_text(text)
+    for name in ("mapping", "sensors"):
+        (folder / f"{name}.toml").write_text((PROBE / f"{name}.toml").read_text().replace('robot = "probe"',
+                                                                                          'robot = "probe_fd"'))
+    (folder / "probe_fd.toml").write_text(
+        f'name = "probe_fd"\nfmu = "Probe"\ncontract = "{contract}"\nmapping = "mapping.toml"\n'
+        f'sensors = "sensors.toml"\nsites = ["mass"]\n\n[bus]\ndata_bitrate = {data_bitrate}\n')
+    return str(contract)
+
+
+def test_a_robot_whose_bus_is_can_fd_is_timed_with_the_bit_rate_switch(probe_fmu_dir, monkeypatch, tmp_path):
+    """The same plan on the probe's CAN FD variant at a 2 and a 5 Mbit/s data phase: the position frames go out as
+    FD with BRS, and the bus is busier at 2 Mbit/s by exactly their data-phase bits at the two rates."""
+    from buscontract.frame_bits import fd_frame_bits
+    from harness.runner import execute_plan
+
+    monkeypatch.setenv("HARNESS_FMU_PATH", str(probe_fmu_dir))
+    loads, logs = {}, {}
+    for rate in (2_000_000, 5_000_000):
+        folder = tmp_path / str(rate)
+        folder.mkdir()
+        monkeypatch.setenv("HARNESS_ROBOT_PATH", str(folder))
+        contract = fd_probe(folder, rate)
+        plan = {**PLAN, "plan": {**PLAN["plan"], "plant": "probe_fd", "name": f"fd-{rate}"},
+                "dut": {**DUT, "config": {**DUT["config"], "contract": contract}}}
+        loaded = load_plan_data(plan, "fd.toml")
+        assert loaded.robot.bus.data_bitrate == rate
+        record = execute_plan(loaded, RunOptions(out_dir=str(folder)))
+        assert record.verdict_error is None
+        loads[rate] = record.bus["bus.load_mean"]
+        with can.BLFReader(str(folder / f"fd-{rate}" / "can.blf")) as log:
+            logs[rate] = [m for m in log if m.arbitration_id == 0x200 and m.channel == 1]
+    assert logs[2_000_000] and all(m.is_fd and m.bitrate_switch for m in logs[2_000_000])
+    assert [bytes(m.data) for m in logs[2_000_000]] == [bytes(m.data) for m in logs[5_000_000]]
+    data_bits = sum(fd_frame_bits(0x200, bytes(m.data)).data for m in logs[2_000_000])
+    expected = data_bits * (1 / 2e6 - 1 / 5e6) / PLAN["plan"]["duration"]
+    assert loads[2_000_000] - loads[5_000_000] == pytest.approx(expected, rel=1e-9)

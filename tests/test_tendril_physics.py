@@ -9,7 +9,6 @@ Communication step h = 1 ms throughout (except the 'short step' contact checks).
 from __future__ import annotations
 
 import math
-import re
 import sys
 from pathlib import Path
 
@@ -29,17 +28,6 @@ from tendril_oracle import Inputs, Params, TendrilOracle, U_DIRS  # noqa: E402
 H = 1e-3
 P0 = Params()                     # the FMU's documented defaults
 K_B = P0.EI / P0.s
-CONFIG_H = ROOT / "fmus" / "tendril" / "model_config.h"
-
-
-def _variables(causality):
-    text = CONFIG_H.read_text()
-    names = re.findall(r"X\((\w+),\s*" + causality + r"\b", text)
-    # obstacle variables are generated from the OBSTACLE_VARIABLES(X, i) template
-    return [n for n in names if "##" not in n]
-
-
-OUTPUTS = _variables("OUTPUT")
 THETA = ["theta_x", "theta_y"]
 
 
@@ -88,6 +76,13 @@ class Runner:
 @pytest.fixture(scope="module")
 def fmu(fmu_paths):
     return Runner(fmu_paths)
+
+
+@pytest.fixture(scope="module")
+def outputs(fmu_paths):
+    """Every output, from the model description (the table's rig-facing rows come from fmus/common/rig_interface.h)."""
+    from harness.plant import read_variables
+    return [name for name, v in read_variables(fmu_paths[3]).items() if v.causality == "output"]
 
 
 @pytest.fixture(scope="module")
@@ -359,7 +354,7 @@ def test_energy_conserved_without_damping(fmu):
 # ------------------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("mag", [0.0, 1e-12, 1e-6])
 @pytest.mark.parametrize("mode", [0.0, 1.0])
-def test_straight_and_tiny_bends_finite_and_accurate(fmu, oracle_model, mag, mode):
+def test_straight_and_tiny_bends_finite_and_accurate(fmu, outputs, oracle_model, mag, mode):
     """All outputs finite after initialize and after steps at |theta| = 0, 1e-12, 1e-6 (with and without
     initial rates); theta within 1e-9 of the oracle after 20 steps (the path passes through the straight pose);
     at theta = 0 at rest with g along the backbone the tip stays at (0, 0, s)."""
@@ -367,7 +362,7 @@ def test_straight_and_tiny_bends_finite_and_accurate(fmu, oracle_model, mag, mod
     for rates in [(0.0, 0.0), (0.3, -0.2)]:
         params = dict(actuation=mode, theta_x_start=mag * direction[0], theta_y_start=mag * direction[1],
                       dtheta_x_start=rates[0], dtheta_y_start=rates[1])
-        r = fmu.run(params, None, n_steps=20, names=OUTPUTS, with_initial=True)
+        r = fmu.run(params, None, n_steps=20, names=outputs, with_initial=True)
         bad = [k for k, v in r.items() if not np.all(np.isfinite(v))]
         assert not bad, f"non-finite outputs {bad}"
         _, ref = make_oracle(params).simulate(20 * H)
@@ -385,7 +380,7 @@ def test_straight_and_tiny_bends_finite_and_accurate(fmu, oracle_model, mag, mod
 
 
 @pytest.mark.parametrize("mode", [1.0, 0.0])
-def test_continuity_across_series_switch(fmu, mode):
+def test_continuity_across_series_switch(fmu, outputs, mode):
     """Runs starting at |theta| = 0.5 -+ 1e-9 (and -+ 3e-9), one step: in tension mode the outputs differ by
     < 1e-8; in both modes the step across 0.5 matches the neighbouring differences (no jump > 1e-10 * scale)."""
     direction = unit((math.cos(0.7), math.sin(0.7)))
@@ -394,8 +389,8 @@ def test_continuity_across_series_switch(fmu, mode):
         th = (0.5 + dr) * direction
         params = dict(actuation=mode, theta_x_start=th[0], theta_y_start=th[1],
                       dtheta_x_start=0.3, dtheta_y_start=-0.2)
-        runs.append(fmu.run(params, None, n_steps=1, names=OUTPUTS, with_initial=True))
-    for k in OUTPUTS:
+        runs.append(fmu.run(params, None, n_steps=1, names=outputs, with_initial=True))
+    for k in outputs:
         for row in (0, 1):
             a, b, c, d = (run[k][row] for run in runs)
             if mode == 1.0:
@@ -606,7 +601,7 @@ def test_pulse_and_wall_dynamics_match_oracle(fmu, oracle_model):
 # ------------------------------------------------------------------------------------------------------------
 # 9. FMI 2.0 vs FMI 3.0
 # ------------------------------------------------------------------------------------------------------------
-def test_fmi2_and_fmi3_identical(fmu):
+def test_fmi2_and_fmi3_identical(fmu, outputs):
     """Same scenario (position mode swing, wall contact, pulse, command change) through both FMUs: every output
     agrees to 1e-12 at every step."""
     params = dict(actuation=0.0, theta_x_start=0.8, dtheta_y_start=0.5, m_rod=0.005)
@@ -615,10 +610,10 @@ def test_fmi2_and_fmi3_identical(fmu):
                    "pulse_1_dir_y": 1.0, "pulse_1_dir_z": 0.0, "pulse_1_shape": 0.0, "u_cmd_1": 1e-3})
     sched = {300: {"u_cmd_2": -1e-3, "u_cmd_3": 2e-3}}
     n = 1000
-    r2 = fmu.run(params, inputs, n_steps=n, names=OUTPUTS, schedule=sched, fmi=2, with_initial=True)
-    r3 = fmu.run(params, inputs, n_steps=n, names=OUTPUTS, schedule=sched, fmi=3, with_initial=True)
+    r2 = fmu.run(params, inputs, n_steps=n, names=outputs, schedule=sched, fmi=2, with_initial=True)
+    r3 = fmu.run(params, inputs, n_steps=n, names=outputs, schedule=sched, fmi=3, with_initial=True)
     assert np.max(r3["site_1_contact"]) == 1.0 and np.max(np.abs(r3["site_1_impulse_y"])) > 0
-    worst = max(OUTPUTS, key=lambda k: float(np.max(np.abs(r2[k] - r3[k]))))
+    worst = max(outputs, key=lambda k: float(np.max(np.abs(r2[k] - r3[k]))))
     diff = float(np.max(np.abs(r2[worst] - r3[worst])))
     assert diff <= 1e-12, f"max |FMI2 - FMI3| = {diff:.3g} in {worst}"
 

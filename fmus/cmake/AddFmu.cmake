@@ -5,7 +5,8 @@
 #   add_fmu(<model folder> IDENTIFIER <name> SOURCES <.c files> HEADERS <.h files> [PHYSICS <module>...])
 #
 # SOURCES and HEADERS are relative to the model folder (or absolute); PHYSICS names modules of fmus/physics/
-# (e.g. contact, cc_section) whose .c and .h are compiled and shipped with the model. The archives go to
+# (e.g. contact, cc_section) whose .c and .h are compiled and shipped with the model; the rig-facing interface
+# (common/rig_interface.h, shipped with every model) is served by contact, pulse and site. The archives go to
 # ${FMU_OUTPUT_DIR}/fmi<N>/<name>.fmu, with their sources and (FMI 3.0) buildDescription.xml inside.
 if(NOT CMAKE_C_COMPILER_LOADED)
   message(FATAL_ERROR "AddFmu.cmake needs the C language: call project(<name> C) before including it")
@@ -39,7 +40,8 @@ endif()
 
 set(FMU_LAYER_SOURCES ${FMU_FRAMEWORK_DIR}/common/fmu_layer.c ${FMU_FRAMEWORK_DIR}/common/step_loop.c
                       ${FMU_FRAMEWORK_DIR}/common/variables.c)
-set(FMU_LAYER_HEADERS ${FMU_FRAMEWORK_DIR}/common/fmu_layer.h ${FMU_FRAMEWORK_DIR}/common/model_api.h)
+set(FMU_LAYER_HEADERS ${FMU_FRAMEWORK_DIR}/common/fmu_layer.h ${FMU_FRAMEWORK_DIR}/common/model_api.h
+                      ${FMU_FRAMEWORK_DIR}/common/rig_interface.h)
 
 # Absolute paths of `files`, relative ones taken from `base`.
 function(_fmu_absolute out base)

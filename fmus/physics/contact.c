@@ -4,8 +4,23 @@
 #include "contact.h"
 
 #include <math.h>
+#include <stdio.h>
 
 static double dot3(const double a[3], const double b[3]) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+int contact_law_from_parameters(const double *fields, ContactLaw *law, char *why, size_t why_size) {
+    const char *problem = NULL;
+    if (!(fields[0] >= 1.0)) problem = "contact_exponent must be at least 1";
+    else if (!(fields[2] > 0.0)) problem = "friction_v_eps must be positive";
+    if (problem) {
+        snprintf(why, why_size, "%s", problem);
+        return 1;
+    }
+    law->exponent = fields[0];
+    law->friction = fields[1];
+    law->slip_velocity = fields[2];
+    return 0;
+}
 
 int half_space_from_inputs(const double *fields, HalfSpace *plane) {
     double norm = sqrt(fields[0] * fields[0] + fields[1] * fields[1] + fields[2] * fields[2]);

@@ -3,6 +3,8 @@
 #ifndef CONTACT_H
 #define CONTACT_H
 
+#include <stddef.h>
+
 typedef struct {
     double normal[3];     /* unit normal into free space; free space is normal.x > offset */
     double offset;        /* plane offset at the reference time */
@@ -24,6 +26,14 @@ typedef struct {
     double friction;      /* mu */
     double slip_velocity; /* v_eps of the tanh regularisation */
 } ContactLaw;
+
+/* Number of the contact law's parameters: contact_exponent, friction_mu, friction_v_eps, back to back in this order
+ * (rig_interface.h's CONTACT_LAW_VARIABLES). */
+#define CONTACT_LAW_FIELDS 3
+
+/* The law from those parameters (for model_prepare): returns 0, or non-zero with a one-line reason in `why` (an
+ * exponent below 1 or a slip velocity that is not positive). */
+int contact_law_from_parameters(const double *fields, ContactLaw *law, char *why, size_t why_size);
 
 /* Number of inputs per obstacle slot, in the FMU's input layout (see the *_from_inputs functions). */
 #define HALF_SPACE_FIELDS 9

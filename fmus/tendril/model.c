@@ -10,6 +10,7 @@
 #include "contact.h"
 #include "model_api.h"
 #include "pulse.h"
+#include "site.h"
 
 #define PI 3.14159265358979323846
 #define N_TENDONS 3
@@ -20,25 +21,17 @@ _Static_assert(VR_obstacle_2_nx - VR_obstacle_1_nx == HALF_SPACE_FIELDS && VR_ob
 _Static_assert(VR_sphere_2_cx - VR_sphere_1_cx == SPHERE_FIELDS && VR_sphere_1_radius - VR_sphere_1_cx == 3 &&
                VR_sphere_1_damping - VR_sphere_1_cx == SPHERE_FIELDS - 1,
                "sphere inputs must be contiguous, in sphere_from_inputs' order");
+_Static_assert(VR_friction_v_eps - VR_contact_exponent == CONTACT_LAW_FIELDS - 1, "contact law parameters contiguous");
 _Static_assert(VR_u_cmd_3 - VR_u_cmd_1 == 2 && VR_T_cmd_3 - VR_T_cmd_1 == 2, "commands must be contiguous");
 _Static_assert(VR_L_3 - VR_L_1 == 2 && VR_dL_3 - VR_dL_1 == 2 && VR_T_3 - VR_T_1 == 2 && VR_u_3 - VR_u_1 == 2,
                "tendon outputs must be contiguous");
 _Static_assert(VR_tip_z - VR_tip_x == 2 && VR_tip_vz - VR_tip_vx == 2 && VR_F_contact_z - VR_F_contact_x == 2 &&
-               VR_F_external_z - VR_F_external_x == 2 && VR_site_1_ref_z - VR_site_1_ref_x == 2 &&
-               VR_site_1_force_z - VR_site_1_force_x == 2 && VR_site_1_point_z - VR_site_1_point_x == 2 &&
-               VR_site_1_impulse_z - VR_site_1_impulse_x == 2 &&
-               VR_site_1_unobservable_z - VR_site_1_unobservable_x == 2, "vector outputs must be contiguous");
+               VR_F_external_z - VR_F_external_x == 2 && VR_site_1_unobservable_z - VR_site_1_unobservable_x == 2,
+               "vector outputs must be contiguous");
+_Static_assert(VR_site_1_impulse_z - VR_site_1_ref_x == SITE_FIELDS - 1, "site outputs contiguous, in site.h's order");
 _Static_assert(VR_sphere_2_force - VR_obstacle_1_force == N_OBSTACLES + N_SPHERES - 1,
                "slot forces contiguous, half-spaces then spheres (obstacle_slots_force's order)");
 _Static_assert(VR_pulse_1_shape - VR_pulse_1_onset == PULSE_FIELDS - 1, "pulse inputs contiguous, in pulse.h's order");
-
-/* What the tip sees at one instant. */
-typedef struct {
-    double position[3], velocity[3];
-    double contact_force[3], pulse_force[3];
-    double normal_force[N_OBSTACLES + N_SPHERES];   /* per slot: half-spaces, then spheres */
-    int in_contact;                                 /* any obstacle or pulse force acts */
-} TipLoads;
 
 /* Gauss–Legendre, 4 points on [-1, 1]. */
 static const double GAUSS_NODES[4] = {-0.8611363115940526, -0.3399810435848563, 0.3399810435848563,
@@ -61,8 +54,7 @@ int model_prepare(ModelData *data, const double *v, char *why, size_t why_size) 
     if (!(v[VR_tau_m] > 0.0)) return reject(why, why_size, "tau_m must be positive");
     if (v[VR_actuation] != 0.0 && v[VR_actuation] != 1.0)
         return reject(why, why_size, "actuation must be 0 (motor position) or 1 (tension)");
-    if (!(v[VR_contact_exponent] >= 1.0)) return reject(why, why_size, "contact_exponent must be at least 1");
-    if (!(v[VR_friction_v_eps] > 0.0)) return reject(why, why_size, "friction_v_eps must be positive");
+    if (contact_law_from_parameters(&v[VR_contact_exponent], &data->contact_law, why, why_size)) return 1;
     data->bending_stiffness = v[VR_EI] / v[VR_s];
     for (int i = 0; i < N_TENDONS; i++) {
         double angle = 2.0 * PI * i / N_TENDONS;
@@ -101,18 +93,13 @@ double model_begin_segment(ModelData *data, const double *v, double t0, double t
     return pulse_segment_end(&v[VR_pulse_1_onset], t0, t1, &data->pulse_on);
 }
 
-/* Obstacles and pulse on the tip at t; `pulse_inside` says whether t lies within the pulse. */
+/* Obstacles and pulse on the tip at t; `pulse_inside` says whether t lies within the pulse; each slot's normal force
+ * goes to normal_forces. */
 static void tip_loads(const ModelData *data, const double *v, double t, const double p[3], const double vel[3],
-                      int pulse_inside, TipLoads *tip) {
-    ContactLaw law = {v[VR_contact_exponent], v[VR_friction_mu], v[VR_friction_v_eps]};
+                      int pulse_inside, SiteLoads *tip, double *normal_forces) {
     ObstacleSlots slots = {&v[VR_obstacle_1_nx], N_OBSTACLES, &v[VR_sphere_1_cx], N_SPHERES};
-    memcpy(tip->position, p, sizeof tip->position);
-    memcpy(tip->velocity, vel, sizeof tip->velocity);
-    tip->contact_force[0] = tip->contact_force[1] = tip->contact_force[2] = 0.0;
-    tip->in_contact = obstacle_slots_force(&slots, &law, t - data->step_start, p, vel, tip->contact_force,
-                                           tip->normal_force);
-    pulse_force(&v[VR_pulse_1_onset], pulse_inside, t, tip->pulse_force);
-    for (int r = 0; r < 3; r++) tip->in_contact |= tip->pulse_force[r] != 0.0;
+    site_loads(&slots, &data->contact_law, t - data->step_start, &v[VR_pulse_1_onset], pulse_inside, t, p, vel, tip,
+               normal_forces);
 }
 
 /* Tendon tensions from the state (motor-position mode) or the clamped commands (tension mode). */
@@ -176,12 +163,13 @@ void model_derivatives(const ModelData *data, const double *v, double t, const d
     cc_tip_bias(v[VR_s], theta, dtheta, &f, bias);
     for (int r = 0; r < 3; r++) vel[r] = jacobian[r][0] * dtheta[0] + jacobian[r][1] * dtheta[1];
 
-    TipLoads tip;
-    tip_loads(data, v, t, p, vel, data->pulse_on, &tip);
+    SiteLoads tip;
+    double normal_forces[N_OBSTACLES + N_SPHERES];
+    tip_loads(data, v, t, p, vel, data->pulse_on, &tip, normal_forces);
     double inertia[2][2] = {{0.0, 0.0}, {0.0, 0.0}}, rhs[2] = {0.0, 0.0};
     add_point_mass(v[VR_m_tip], jacobian, bias, gravity, inertia, rhs);
     for (int a = 0; a < 2; a++) {
-        for (int r = 0; r < 3; r++) rhs[a] += jacobian[r][a] * (tip.contact_force[r] + tip.pulse_force[r]);
+        for (int r = 0; r < 3; r++) rhs[a] += jacobian[r][a] * tip.force[r];
     }
     if (v[VR_m_rod] > 0.0) add_rod_mass(data, v, theta, dtheta, gravity, inertia, rhs);
 
@@ -201,7 +189,7 @@ void model_derivatives(const ModelData *data, const double *v, double t, const d
     for (int i = 0; i < N_TENDONS; i++) {
         dx[X_MOTOR_1 + i] = v[VR_actuation] == 1.0 ? 0.0 : (v[VR_u_cmd_1 + i] - x[X_MOTOR_1 + i]) / v[VR_tau_m];
     }
-    for (int r = 0; r < 3; r++) dx[X_IMPULSE_X + r] = tip.contact_force[r] + tip.pulse_force[r];
+    for (int r = 0; r < 3; r++) dx[X_IMPULSE_X + r] = tip.force[r];
 }
 
 static void tendon_outputs(const ModelData *data, double *v, const double *x) {
@@ -218,20 +206,6 @@ static void tendon_outputs(const ModelData *data, double *v, const double *x) {
     }
 }
 
-/* The truth of the one contact site, the tip (docs/fmu-interface.md). */
-static void site_outputs(double *v, const TipLoads *tip, const double jacobian[3][2], const double *x) {
-    double unobservable[3];
-    cc_unobservable_direction(jacobian, unobservable);
-    for (int r = 0; r < 3; r++) {
-        v[VR_site_1_ref_x + r] = tip->position[r];
-        v[VR_site_1_force_x + r] = tip->contact_force[r] + tip->pulse_force[r];
-        v[VR_site_1_point_x + r] = tip->in_contact ? tip->position[r] : 0.0;
-        v[VR_site_1_impulse_x + r] = x[X_IMPULSE_X + r];
-        v[VR_site_1_unobservable_x + r] = unobservable[r];
-    }
-    v[VR_site_1_contact] = tip->in_contact ? 1.0 : 0.0;
-}
-
 void model_outputs(const ModelData *data, double *v, double t, const double *x) {
     const double theta[2] = {x[X_THETA_X], x[X_THETA_Y]};
     const double dtheta[2] = {x[X_DTHETA_X], x[X_DTHETA_Y]};
@@ -242,8 +216,8 @@ void model_outputs(const ModelData *data, double *v, double t, const double *x) 
     cc_tip_jacobian(v[VR_s], theta, &f, jacobian);
     for (int r = 0; r < 3; r++) vel[r] = jacobian[r][0] * dtheta[0] + jacobian[r][1] * dtheta[1];
 
-    TipLoads tip;
-    tip_loads(data, v, t, p, vel, pulse_acts_before(&v[VR_pulse_1_onset], t), &tip);
+    SiteLoads tip;
+    tip_loads(data, v, t, p, vel, pulse_acts_before(&v[VR_pulse_1_onset], t), &tip, &v[VR_obstacle_1_force]);
 
     tendon_outputs(data, v, x);
     v[VR_theta_x] = theta[0];
@@ -253,9 +227,10 @@ void model_outputs(const ModelData *data, double *v, double t, const double *x) 
     for (int r = 0; r < 3; r++) {
         v[VR_tip_x + r] = p[r];
         v[VR_tip_vx + r] = vel[r];
-        v[VR_F_contact_x + r] = tip.contact_force[r];
+        v[VR_F_contact_x + r] = tip.obstacle_force[r];
         v[VR_F_external_x + r] = tip.pulse_force[r];
     }
-    site_outputs(v, &tip, jacobian, x);
-    for (int k = 0; k < N_OBSTACLES + N_SPHERES; k++) v[VR_obstacle_1_force + k] = tip.normal_force[k];
+    /* The one contact site, the tip (docs/fmu-interface.md). */
+    site_outputs(&v[VR_site_1_ref_x], p, &tip, &x[X_IMPULSE_X]);
+    cc_unobservable_direction(jacobian, &v[VR_site_1_unobservable_x]);
 }

@@ -8,33 +8,12 @@
 #define MODEL_TOKEN "{6b1f2a0e-7d3c-4e51-9a61-tendril00001}"
 #define MODEL_DESCRIPTION "Tendril: one inextensible tendon-driven continuum section, tip mass, Hunt-Crossley tip contact"
 
+#include "contact.h"
+#include "rig_interface.h"
+
 /* Obstacle slots of docs/fmu-interface.md; they all act on the one contact site, the tip. */
 #define N_OBSTACLES 6
 #define N_SPHERES 2
-
-/* One obstacle = half-space {n.x < d} moving with velocity v; n = 0 disables it. */
-#define OBSTACLE_VARIABLES(X, i) \
-    X(obstacle_##i##_nx, INPUT, CONTINUOUS, "1", 0.0, "obstacle " #i " unit normal into free space, x (0 vector = no obstacle)") \
-    X(obstacle_##i##_ny, INPUT, CONTINUOUS, "1", 0.0, "obstacle " #i " unit normal, y") \
-    X(obstacle_##i##_nz, INPUT, CONTINUOUS, "1", 0.0, "obstacle " #i " unit normal, z") \
-    X(obstacle_##i##_d, INPUT, CONTINUOUS, "m", 0.0, "obstacle " #i " plane offset at the step start (free space: n.x > d)") \
-    X(obstacle_##i##_vx, INPUT, CONTINUOUS, "m/s", 0.0, "obstacle " #i " velocity, x") \
-    X(obstacle_##i##_vy, INPUT, CONTINUOUS, "m/s", 0.0, "obstacle " #i " velocity, y") \
-    X(obstacle_##i##_vz, INPUT, CONTINUOUS, "m/s", 0.0, "obstacle " #i " velocity, z") \
-    X(obstacle_##i##_stiffness, INPUT, CONTINUOUS, "N/m", 2000.0, "obstacle " #i " Hunt-Crossley stiffness k_c") \
-    X(obstacle_##i##_damping, INPUT, CONTINUOUS, "s/m", 0.3, "obstacle " #i " Hunt-Crossley damping alpha_HC")
-
-/* One sphere {|x - c| < r} whose centre moves with velocity v; r = 0 disables it. */
-#define SPHERE_VARIABLES(X, i) \
-    X(sphere_##i##_cx, INPUT, CONTINUOUS, "m", 0.0, "sphere " #i " centre at the step start, x") \
-    X(sphere_##i##_cy, INPUT, CONTINUOUS, "m", 0.0, "sphere " #i " centre at the step start, y") \
-    X(sphere_##i##_cz, INPUT, CONTINUOUS, "m", 0.0, "sphere " #i " centre at the step start, z") \
-    X(sphere_##i##_radius, INPUT, CONTINUOUS, "m", 0.0, "sphere " #i " radius (0 = no sphere)") \
-    X(sphere_##i##_vx, INPUT, CONTINUOUS, "m/s", 0.0, "sphere " #i " centre velocity, x") \
-    X(sphere_##i##_vy, INPUT, CONTINUOUS, "m/s", 0.0, "sphere " #i " centre velocity, y") \
-    X(sphere_##i##_vz, INPUT, CONTINUOUS, "m/s", 0.0, "sphere " #i " centre velocity, z") \
-    X(sphere_##i##_stiffness, INPUT, CONTINUOUS, "N/m", 2000.0, "sphere " #i " Hunt-Crossley stiffness k_c") \
-    X(sphere_##i##_damping, INPUT, CONTINUOUS, "s/m", 0.3, "sphere " #i " Hunt-Crossley damping alpha_HC")
 
 /* X(name, causality, variability, unit, start, description) */
 #define MODEL_VARIABLES(X) \
@@ -53,9 +32,7 @@
     X(g_y, PARAMETER, FIXED, "m/s2", 0.0, "gravity in the base frame, y") \
     X(g_z, PARAMETER, FIXED, "m/s2", 9.81, "gravity in the base frame, z (+9.81: hanging)") \
     X(actuation, PARAMETER, FIXED, "1", 0.0, "0 = motor position (u_cmd), 1 = tension (T_cmd)") \
-    X(contact_exponent, PARAMETER, FIXED, "1", 1.0, "Hunt-Crossley exponent n") \
-    X(friction_mu, PARAMETER, FIXED, "1", 0.0, "Coulomb friction coefficient at the tip (0 = frictionless)") \
-    X(friction_v_eps, PARAMETER, FIXED, "m/s", 1e-3, "friction regularisation velocity") \
+    CONTACT_LAW_VARIABLES(X) \
     X(theta_x_start, PARAMETER, FIXED, "rad", 0.0, "initial bend, x") \
     X(theta_y_start, PARAMETER, FIXED, "rad", 0.0, "initial bend, y") \
     X(dtheta_x_start, PARAMETER, FIXED, "rad/s", 0.0, "initial bend rate, x") \
@@ -67,16 +44,8 @@
     X(T_cmd_1, INPUT, CONTINUOUS, "N", 5.0, "tension command, tendon 1 (tension mode)") \
     X(T_cmd_2, INPUT, CONTINUOUS, "N", 5.0, "tension command, tendon 2 (tension mode)") \
     X(T_cmd_3, INPUT, CONTINUOUS, "N", 5.0, "tension command, tendon 3 (tension mode)") \
-    X(pulse_1_onset, INPUT, CONTINUOUS, "s", 0.0, "scripted force pulse at site 1 (the tip): start time") \
-    X(pulse_1_duration, INPUT, CONTINUOUS, "s", 0.0, "scripted tip force pulse: duration (0 = none)") \
-    X(pulse_1_peak, INPUT, CONTINUOUS, "N", 0.0, "scripted tip force pulse: peak force") \
-    X(pulse_1_dir_x, INPUT, CONTINUOUS, "1", 1.0, "scripted tip force pulse: direction, x (normalised)") \
-    X(pulse_1_dir_y, INPUT, CONTINUOUS, "1", 0.0, "scripted tip force pulse: direction, y") \
-    X(pulse_1_dir_z, INPUT, CONTINUOUS, "1", 0.0, "scripted tip force pulse: direction, z") \
-    X(pulse_1_shape, INPUT, CONTINUOUS, "1", 0.0, "scripted tip force pulse: 0 = half-sine, 1 = rectangle") \
-    OBSTACLE_VARIABLES(X, 1) OBSTACLE_VARIABLES(X, 2) OBSTACLE_VARIABLES(X, 3) \
-    OBSTACLE_VARIABLES(X, 4) OBSTACLE_VARIABLES(X, 5) OBSTACLE_VARIABLES(X, 6) \
-    SPHERE_VARIABLES(X, 1) SPHERE_VARIABLES(X, 2) \
+    PULSE_VARIABLES(X, 1) \
+    OBSTACLE_SLOT_INPUTS(X) \
     X(L_1, OUTPUT, CONTINUOUS, "m", 0.931, "tendon length 1 (ideal)") \
     X(L_2, OUTPUT, CONTINUOUS, "m", 0.931, "tendon length 2 (ideal)") \
     X(L_3, OUTPUT, CONTINUOUS, "m", 0.931, "tendon length 3 (ideal)") \
@@ -105,30 +74,9 @@
     X(F_external_x, OUTPUT, CONTINUOUS, "N", 0.0, "truth: scripted pulse force on the tip, x") \
     X(F_external_y, OUTPUT, CONTINUOUS, "N", 0.0, "truth: scripted pulse force on the tip, y") \
     X(F_external_z, OUTPUT, CONTINUOUS, "N", 0.0, "truth: scripted pulse force on the tip, z") \
-    X(site_1_ref_x, OUTPUT, CONTINUOUS, "m", 0.0, "truth: site 1 (the tip) reference point, x") \
-    X(site_1_ref_y, OUTPUT, CONTINUOUS, "m", 0.0, "truth: site 1 reference point, y") \
-    X(site_1_ref_z, OUTPUT, CONTINUOUS, "m", 0.931, "truth: site 1 reference point, z") \
-    X(site_1_contact, OUTPUT, CONTINUOUS, "1", 0.0, "truth: 1 while any obstacle or pulse force acts on the tip") \
-    X(site_1_force_x, OUTPUT, CONTINUOUS, "N", 0.0, "truth: total force on the tip, F_contact + F_external, x") \
-    X(site_1_force_y, OUTPUT, CONTINUOUS, "N", 0.0, "truth: total external force on the tip, y") \
-    X(site_1_force_z, OUTPUT, CONTINUOUS, "N", 0.0, "truth: total external force on the tip, z") \
-    X(site_1_point_x, OUTPUT, CONTINUOUS, "m", 0.0, "truth: contact point, x (the tip while site_1_contact, else 0)") \
-    X(site_1_point_y, OUTPUT, CONTINUOUS, "m", 0.0, "truth: contact point, y") \
-    X(site_1_point_z, OUTPUT, CONTINUOUS, "m", 0.0, "truth: contact point, z") \
-    X(site_1_impulse_x, OUTPUT, CONTINUOUS, "N.s", 0.0, "truth: impulse of site_1_force over the last step, x") \
-    X(site_1_impulse_y, OUTPUT, CONTINUOUS, "N.s", 0.0, "truth: impulse over the last step, y") \
-    X(site_1_impulse_z, OUTPUT, CONTINUOUS, "N.s", 0.0, "truth: impulse over the last step, z") \
-    X(site_1_unobservable_x, OUTPUT, CONTINUOUS, "1", 0.0, "truth: unit direction a tip force cannot move (n_c), x") \
-    X(site_1_unobservable_y, OUTPUT, CONTINUOUS, "1", 0.0, "truth: n_c = J_theta_x x J_theta_y / |.|, y") \
-    X(site_1_unobservable_z, OUTPUT, CONTINUOUS, "1", 1.0, "truth: n_c, z (the tangent when straight)") \
-    X(obstacle_1_force, OUTPUT, CONTINUOUS, "N", 0.0, "truth: normal force of obstacle 1 on the tip") \
-    X(obstacle_2_force, OUTPUT, CONTINUOUS, "N", 0.0, "truth: normal force of obstacle 2 on the tip") \
-    X(obstacle_3_force, OUTPUT, CONTINUOUS, "N", 0.0, "truth: normal force of obstacle 3 on the tip") \
-    X(obstacle_4_force, OUTPUT, CONTINUOUS, "N", 0.0, "truth: normal force of obstacle 4 on the tip") \
-    X(obstacle_5_force, OUTPUT, CONTINUOUS, "N", 0.0, "truth: normal force of obstacle 5 on the tip") \
-    X(obstacle_6_force, OUTPUT, CONTINUOUS, "N", 0.0, "truth: normal force of obstacle 6 on the tip") \
-    X(sphere_1_force, OUTPUT, CONTINUOUS, "N", 0.0, "truth: normal force of sphere 1 on the tip") \
-    X(sphere_2_force, OUTPUT, CONTINUOUS, "N", 0.0, "truth: normal force of sphere 2 on the tip")
+    SITE_VARIABLES(X, 1, 0.0, 0.0, 0.931) \
+    SITE_UNOBSERVABLE_VARIABLES(X, 1, 0.0, 0.0, 1.0) \
+    OBSTACLE_SLOT_FORCES(X)
 
 /* Continuous state: bend, bend rate, motor positions, impulse accumulated over the current step. */
 enum {
@@ -144,6 +92,7 @@ typedef struct {
     double tendon_dir[3][2];      /* u_i = (cos alpha_i, sin alpha_i) */
     double rod_xi[4];             /* Gauss points on [0, 1] */
     double rod_mass[4];           /* m_rod * Gauss weights */
+    ContactLaw contact_law;       /* from the contact_* and friction_* parameters */
     double step_start;            /* obstacles move from their input pose from here */
     int pulse_on;                 /* the segment being integrated lies inside the force pulse */
 } ModelData;

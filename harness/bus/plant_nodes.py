@@ -70,8 +70,7 @@ class SensorPublisher:
                 continue
             physical = [values[i] for i in published.sources]
             data = _encode(published, physical)
-            self.bus.send(can.Message(arbitration_id=published.arbitration_id, data=data, is_extended_id=False,
-                                      check=False))
+            self.bus.send(published.codec.frame(data))
             self.sent[published.codec.name] += 1
 
 

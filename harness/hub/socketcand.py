@@ -22,6 +22,7 @@ import time
 
 import can
 
+from buscontract.socketcand_wire import take_elements
 from harness.hub.endpoint import Endpoint
 
 log = logging.getLogger("harness.hub")
@@ -190,26 +191,12 @@ class SocketcandEndpoint(Endpoint):
             return []
         if not data:
             return None
-        buf = self._in
-        buf += data
+        self._in += data
         frames: list[can.Message] = []
-        find = buf.find
-        pos = 0
-        while True:
-            start = find(b"<", pos)
-            if start < 0:
-                pos = len(buf)
-                break
-            end = find(b">", start + 1)
-            if end < 0:
-                pos = start
-                break
-            self._element(bytes(buf[start + 1:end]).split(), frames, now)
-            pos = end + 1
-        if pos:
-            del buf[:pos]
-        if len(buf) > MAX_ELEMENT:
-            buf.clear()
+        elements, overlong = take_elements(self._in, MAX_ELEMENT)
+        for tokens in elements:
+            self._element(tokens, frames, now)
+        if overlong:
             self._reject("an element longer than %d bytes" % MAX_ELEMENT)
         return frames
 

@@ -6,4 +6,4 @@ project(probe_fmu C)
 include(${CMAKE_CURRENT_SOURCE_DIR}/../../../../fmus/cmake/AddFmu.cmake)
 
 add_fmu(${CMAKE_CURRENT_SOURCE_DIR} IDENTIFIER Probe
-        SOURCES model.c HEADERS model_config.h PHYSICS contact pulse)
+        SOURCES model.c HEADERS model_config.h PHYSICS contact pulse site)
