@@ -171,6 +171,12 @@ def test_external_dut_that_joins_but_never_answers_ends_in_error(static_plan):
     assert result.provenance["dut_version"] == "0.0.1" and steps == [1]
 
 
+def test_a_baseline_run_with_an_external_dut_is_refused_before_it_starts(static_plan):
+    plan = with_changes(static_plan, plan={**static_plan.plan.plan.model_dump(), "baseline": True})
+    with pytest.raises(ValueError, match="plan.baseline: a baseline run needs an in-process DUT"):
+        run_plan(plan, RunOptions(bus="hub:127.0.0.1:9", dut="external"))
+
+
 def test_an_external_dut_of_another_contract_major_is_refused(static_plan):
     """The DUT says (Version frame) it was built against contract 2.0; this rig speaks 1.x: verdict error, and
     no SYNC is ever sent."""
