@@ -1,12 +1,15 @@
 """The command line of a DUT in its own process (`python -m <node module> --bus hub`): open the bus a spec names,
 build the node on a SYNC stepper, announce it until the rig's first SYNC, step it on every SYNC until the rig falls
-silent. Exit 0; 1 with one line if no rig came within the join timeout; 2 with one line on bad input."""
+silent. Exit 0; 1 with one line if no rig came within the join timeout or the bus went away (the hub died); 2 with
+one line on bad input."""
 from __future__ import annotations
 
 import argparse
 import json
 import sys
 from typing import Any, Callable, Sequence
+
+import can
 
 from buscontract.busspec import BusOpenError, open_bus
 from buscontract.contract import ContractError
@@ -46,6 +49,9 @@ def run_dut_process(prog: str, description: str | None, build: NodeFactory,
                             args.idle_timeout, args.join_timeout)
     except JoinTimeout as error:
         print(f"{prog}: {args.bus}: {error}", file=sys.stderr)
+        return 1
+    except can.CanError as error:      # the hub closed the connection (it died), or the interface failed
+        print(f"{prog}: {args.bus}: the bus went away: {error}", file=sys.stderr)
         return 1
     except (ValueError, ContractError) as error:
         print(f"{prog}: {error}", file=sys.stderr)

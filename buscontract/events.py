@@ -7,7 +7,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from buscontract.codec import MessageCodec, codecs_for
+from buscontract.codec import CodecError, MessageCodec, codecs_for
+from buscontract.contract import dbc_attribute
 from buscontract.e2e import COUNTER_MODULO
 
 EVENT_TIME = "ContactEvent"
@@ -21,6 +22,25 @@ def detector_ids(contract: str) -> dict[str, int]:
     """Detector name -> wire id, from the DBC's value table (the DESIGN.md detector ids)."""
     signal = codecs_for(contract)[EVENT_VALUE].message.get_signal_by_name("Detector")
     return {str(name): int(raw) for raw, name in signal.choices.items()}
+
+
+@dataclass(frozen=True)
+class DetectorTraits:
+    """What a contract says its detectors' events carry (ContactEventValue's attributes, space-separated ids):
+    a force estimate as magnitude [N], a direction, a direction blind along the section's n_c (MODELS.md §2)."""
+
+    force: frozenset[str] = frozenset()
+    direction: frozenset[str] = frozenset()
+    projected: frozenset[str] = frozenset()
+
+
+def detector_traits(contract: str) -> DetectorTraits:
+    message = codecs_for(contract)[EVENT_VALUE].message
+
+    def ids(attribute: str) -> frozenset[str]:
+        return frozenset(str(dbc_attribute(message, attribute, "") or "").split())
+
+    return DetectorTraits(ids("ForceDetectors"), ids("DirectionDetectors"), ids("ProjectedDirectionDetectors"))
 
 
 @dataclass(frozen=True)
@@ -99,11 +119,18 @@ class EventAssembler:
         self._names = {raw: name for name, raw in detector_ids(contract).items()}
         self._times: dict[int, int] = {}
         self.unpaired = 0
+        self.unreadable = 0          # report frames that do not decode (wrong length): counted, never used
         self.events: list[ContactEvent] = []
         self.map: dict[int, MapEntry] = {}
         self.frame_status: FrameStatusCounts | None = None     # the DUT's latest report, if it sent one
 
     def feed(self, arbitration_id: int, data: bytes) -> None:
+        try:
+            self._feed(arbitration_id, data)
+        except CodecError:
+            self.unreadable += 1
+
+    def _feed(self, arbitration_id: int, data: bytes) -> None:
         if arbitration_id == self._time.frame_id:
             counter, time_ns = self._time.decode_raw(data)
             if int(counter) in self._times:

@@ -40,10 +40,28 @@ class GoalMessage:
     fixed: dict[str, float]                # signal -> physical value sent whatever the plan says
 
     @property
-    def cyclic_ns(self) -> int:
-        """The message's cycle in ns for a streamed goal (trajectory), 0 for a goal sent once."""
-        cycle = dbc_attribute(self.message, "GenMsgCycleTime", 0) or 0
-        return int(cycle) * 1_000_000
+    def cycle_ns(self) -> int:
+        """The message's DBC cycle time in ns (0: sent on an event only)."""
+        return int(dbc_attribute(self.message, "GenMsgCycleTime", 0) or 0) * 1_000_000
+
+    @property
+    def streamed(self) -> bool:
+        """A goal whose parameters are streamed at the message's cycle (trajectory setpoints), not sent once. A
+        cyclic message without parameters (the e-stop) is not a stream."""
+        return bool(self.cycle_ns and self.parameters)
+
+    def row_values(self, row: Sequence[float]) -> dict[str, GoalValue]:
+        """A streamed goal's values (one setpoint row without its time) cut into its parameters, in parameter
+        order: a vector parameter takes as many values as it has signals."""
+        out, at = {}, 0
+        for name, parameter in self.parameters.items():
+            width = len(parameter.signals)
+            part = list(row[at:at + width])
+            out[name] = part if width > 1 else (part[0] if part else [])
+            at += width
+        if at != len(row):
+            raise GoalError(f"goal {self.goal!r}: a setpoint row takes t and {at} value(s), got {len(row)}")
+        return out
 
     def data_values(self, values: Mapping[str, GoalValue]) -> dict[str, float]:
         """The physical value of every data signal (E2E signals left out) for these plan parameters."""

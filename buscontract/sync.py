@@ -185,11 +185,20 @@ def receive_all(bus) -> list:
     return messages
 
 
+def _arbitration_key(message) -> tuple[int, int]:
+    """Arbitration priority: the lower id wins; an 11-bit id beats a 29-bit one with the same leading bits."""
+    if message.is_extended_id:
+        return message.arbitration_id >> 18, 1
+    return message.arbitration_id, 0
+
+
 class SyncStepper:
     """Drives a DUT node in its own process: reads the bus until the next SYNC frame, keeping every frame it
     reads for the node (`drain()`). The rig sends SYNC last in its step, so the frames before a SYNC are that
-    step's; the node gets the SYNC first, then those frames in their order of arrival — what an in-process node
-    drains (SYNC wins arbitration there)."""
+    step's; the node gets them, SYNC included, in arbitration order (by id, then arrival) — the order in which a
+    wire delivers frames queued together, as an in-process node drains them. Not reproduced: a frame that a
+    wire would finish only after the DUT's phase (a long burst, e.g. the goals at t = 0) reaches an in-process
+    node one step later."""
 
     def __init__(self, bus, convention: SyncConvention) -> None:
         self.bus = bus
@@ -204,7 +213,8 @@ class SyncStepper:
             message = self.bus.recv(max(0.0, deadline - time.monotonic()))
             if message is not None:
                 if message.arbitration_id == self._sync_id and not message.is_error_frame:
-                    self._buffer.insert(0, message)
+                    self._buffer.append(message)
+                    self._buffer.sort(key=_arbitration_key)     # stable: arrival order within an id
                     return self.convention.decode_sync(bytes(message.data))
                 self._buffer.append(message)
             if time.monotonic() >= deadline:   # other traffic does not keep the wait alive

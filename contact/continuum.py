@@ -1,7 +1,8 @@
 """`contact.continuum:ContinuumNode` — the DUT for a tendon-driven continuum robot (the Tendril): it sees only the
 bus. Each step (on SYNC) it checks and decodes the sensor and goal frames, runs the detectors and the goal
 tracker, and sends motor commands, contact events, obstacle-map entries, diagnostics (`diag`), the heartbeat, its
-mode and its version. A lost, frozen or corrupted sensor frame is counted and never becomes a contact event.
+mode and its version. A lost, frozen or corrupted sensor frame is counted and never becomes a contact event; a
+SYNC or goal frame that does not decode (wrong length) is counted and ignored.
 Runs in-process under the rig or as its own process: `python -m contact.continuum --bus hub`."""
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from typing import Any
 
 import can
 
-from buscontract.codec import codecs_for
+from buscontract.codec import CodecError, codecs_for
 from buscontract.contract import detector_flags, diag_signals
 from buscontract.goals import goal_message_names
 from buscontract.e2e import E2EChecker, E2ESender, FrameStatus
@@ -59,6 +60,7 @@ class ContinuumNode:
         self.sync: Any = None
         self.frames = Counter()            # (message, status) -> frames seen
         self.missing_frames = 0            # sensor frames in the counter gaps (`frames` counts only arrivals)
+        self.unreadable = Counter()        # SYNC and goal frames that do not decode, by message
         self._guard = GUARD_SAMPLES        # no events until the filters have settled
         self._lengths = self._tensions = None
         self._queued_events: deque[ContactEvent] = deque()
@@ -79,6 +81,10 @@ class ContinuumNode:
         self.estop_checker = E2EChecker(codecs[goals["estop"]])
         command = "MotorCommand" if self.actuation == "position" else "TensionCommand"
         self.command = E2ESender(codecs[command])
+        layouts = [self.command.codec.layouts[self.command.codec.index(n)] for n in self.command.data_signals]
+        self._command_limits = [(-math.inf if f.minimum is None else f.minimum,
+                                 math.inf if f.maximum is None else f.maximum) for f in layouts]
+        self.saturated = 0                 # commands held at the actuators' range (the DBC's signal limits)
         self.events = EventEncoder(self.robot)
         self.diag_codec = codecs_for(self.robot, diag=True, strict=False)["DetectorOutputs"] if self.diag else None
         if self.diag_codec is not None:
@@ -93,12 +99,15 @@ class ContinuumNode:
         if message.is_error_frame:
             return
         frame_id, data = message.arbitration_id, bytes(message.data)
-        if frame_id == self.sync_convention.sync.frame_id:
-            self.sync = self.sync_convention.decode_sync(data)
-        elif frame_id in self.checkers:
-            self._sensor_frame(frame_id, data)
-        elif frame_id in self.goal_ids:
-            self._goal(self.goal_ids[frame_id], data)
+        try:
+            if frame_id == self.sync_convention.sync.frame_id:
+                self.sync = self.sync_convention.decode_sync(data)
+            elif frame_id in self.checkers:
+                self._sensor_frame(frame_id, data)
+            elif frame_id in self.goal_ids:
+                self._goal(self.goal_ids[frame_id], data)
+        except CodecError as error:        # checked sensor frames never get here: their length is checked first
+            self.unreadable[str(error).split(":", 1)[0]] += 1
 
     def _sensor_frame(self, frame_id: int, data: bytes) -> None:
         name, checker = self.checkers[frame_id]
@@ -178,7 +187,10 @@ class ContinuumNode:
         if self.stopped or not self.tracker.enabled:
             theta = self.bank.theta if self.bank.valid else theta
         values = self.statics.motor_positions(theta) if self.actuation == "position" else self.statics.tensions(theta)
-        self._send(self.command.codec.frame_id, self.command.encode(values))
+        held = [min(max(v, low), high) for v, (low, high) in zip(values, self._command_limits)]
+        if held != list(values):
+            self.saturated += 1
+        self._send(self.command.codec.frame_id, self.command.encode(held))
 
     def _report(self, t_ns: int) -> None:
         if self._queued_events and (self._last_event_ns is None

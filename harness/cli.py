@@ -1,12 +1,13 @@
 """The `harness` command line: one sub-command per job, dispatched from a table (exit 0 ok, 1 failed, 2 bad input,
-3 a run or build ended in error)."""
+3 a run or build ended in error or was interrupted). SIGINT and SIGTERM are handled from the first line of `main`
+(harness.interrupts): a command stops with one line, `harness run` writes what it has first."""
 from __future__ import annotations
 
 import argparse
 import sys
 from typing import Callable, Sequence
 
-from harness import fmus
+from harness.interrupts import INTERRUPTS
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -20,6 +21,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _add_fmus(subparsers) -> None:
+    from harness import fmus
+
     parser = subparsers.add_parser("fmus", help="build, list or validate the plant FMUs")
     actions = parser.add_subparsers(dest="action", required=True, parser_class=_Parser)
     build = actions.add_parser("build", help="build every FMU (FMI 3.0 and 2.0) into build/fmus/")
@@ -44,7 +47,7 @@ def _add_plans(subparsers) -> None:
 
     run = subparsers.add_parser("run", help="run test plans: result.json, CAN log, traces, JUnit, report.html")
     run_cli.add_run_arguments(run)
-    run.set_defaults(handler=run_cli.main_run)
+    run.set_defaults(handler=run_cli.main_run, takes_interrupts=True)   # a signal before it: its plan's result
     plan = subparsers.add_parser("plan", help="the test-plan schema")
     plan_actions = plan.add_subparsers(dest="action", required=True, parser_class=_Parser)
     plan_actions.add_parser("schema", help="print the plan schema as JSON Schema").set_defaults(
@@ -72,9 +75,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    handler: Handler = args.handler
-    return handler(args)
+    with INTERRUPTS.installed(ending=__name__ == "__main__" or argv is None) as interrupts:
+        try:
+            with interrupts.waiting():        # importing the commands: a signal waits for the command to take it
+                args = build_parser().parse_args(argv)
+            if not getattr(args, "takes_interrupts", False):
+                interrupts.deliver()
+            handler: Handler = args.handler
+            return handler(args)
+        except KeyboardInterrupt:
+            print("harness: interrupted", file=sys.stderr)
+            return 3
 
 
 if __name__ == "__main__":

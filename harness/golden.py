@@ -34,17 +34,30 @@ class GoldenComparison:
                 f"(tolerance {self.tolerance:g})")
 
 
-def golden_path(spec: GoldenSection) -> Path:
+def golden_path(spec: GoldenSection, plan_path: str | Path | None = None) -> Path:
+    """The golden file: a relative `trace` lies beside the plan (against its folder), so a copied plan never
+    writes over the project's fixture. Until every caller passes the plan (the loader's existence check does not
+    yet), a plan inside the project whose trace is not beside it still finds it against the project root — the
+    landed plans' `fixtures/golden/…` paths."""
     path = Path(spec.trace)
-    return path if path.is_absolute() else PROJECT_ROOT / path
+    if path.is_absolute():
+        return path
+    if plan_path is None:
+        return PROJECT_ROOT / path
+    folder = Path(plan_path).resolve().parent
+    beside = folder / path
+    if beside.is_file() or not folder.is_relative_to(PROJECT_ROOT):
+        return beside
+    return PROJECT_ROOT / path
 
 
 def decimated(traces: dict[str, np.ndarray], spec: GoldenSection) -> dict[str, np.ndarray]:
     return {name: traces[name][::spec.decimate] for name in ["time", *spec.signals]}
 
 
-def compare(traces: dict[str, np.ndarray], spec: GoldenSection) -> GoldenComparison:
-    path = golden_path(spec)
+def compare(traces: dict[str, np.ndarray], spec: GoldenSection,
+            plan_path: str | Path | None = None) -> GoldenComparison:
+    path = golden_path(spec, plan_path)
     if not path.is_file():
         return GoldenComparison(math.inf, None, None, None, None,
                                 f"no golden file {spec.trace} (write it with `harness golden update PLAN`)")
@@ -72,9 +85,11 @@ def compare(traces: dict[str, np.ndarray], spec: GoldenSection) -> GoldenCompari
     return worst
 
 
-def update(traces: dict[str, np.ndarray], spec: GoldenSection) -> tuple[Path, dict[str, np.ndarray] | None]:
-    """Rewrite the golden file from a run; returns its path and the previous contents (for the report)."""
-    path = golden_path(spec)
+def update(traces: dict[str, np.ndarray], spec: GoldenSection,
+           plan_path: str | Path | None = None) -> tuple[Path, dict[str, np.ndarray] | None]:
+    """Rewrite the golden file from a run; returns its path and the previous contents (None if there was none)."""
+    path = golden_path(spec, plan_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     previous = read_table(path) if path.is_file() else None
     write_table(decimated(traces, spec), path)
     return path, previous

@@ -35,9 +35,13 @@ class Measurement:
         return 0.0 - abs(self.value - self.limit) if self.value != self.limit else 0.0
 
     def describe(self) -> str:
+        """`lvn_raw.recall = 0 (required >= 1) [REQ-RIG-01]`, `dim.false_alarm_rate [1/s] = 0.5 (required < 0.1)`:
+        the unit in brackets after the name, as on a plot's axis, and none for a dimensionless one ("1"), so a
+        unit cannot be read as a value."""
+        unit = "" if self.unit in ("", "1") else f" [{self.unit}]"
         value = "not computed" if self.value is None or math.isnan(self.value) else f"{self.value:.6g}"
         requirement = f" [{self.id}]" if self.id else ""
-        return f"{self.name} = {value} {self.unit} (required {self.op} {self.limit:g}){requirement}"
+        return f"{self.name}{unit} = {value} (required {self.op} {self.limit:g}){requirement}"
 
     def as_dict(self) -> dict:
         out = asdict(self)

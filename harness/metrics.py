@@ -7,13 +7,15 @@ import re
 from dataclasses import dataclass
 from typing import Callable
 
+from buscontract.events import DetectorTraits
+
 TIMING_PREFIX = "timing."
 DETECTOR_METRICS = {
     "recall": "1", "false_alarms": "1", "false_alarm_rate": "1/s", "latency_median": "s", "latency_p95": "s",
-    "direction_error": "rad", "detections": "1",
+    "detections": "1",
 }
-FORCE_METRICS = {"force_error": "N"}
-FORCE_DETECTORS = ("dim", "torque")       # contract detector ids whose event magnitude is a force estimate [N]
+FORCE_METRICS = {"force_error": "N"}              # for detectors whose events carry a force estimate
+DIRECTION_METRICS = {"direction_error": "rad"}    # for detectors whose events carry a direction
 _DETECTOR_METRIC = re.compile(r"^(?P<detector>[a-z_0-9]+)\.(?P<quantity>[a-z_0-9]+)$")
 
 
@@ -22,6 +24,7 @@ class MetricSources:
     """What a plan's runs have to compute metrics from."""
 
     detectors: tuple[str, ...]            # the contract's detector ids (its ContactEventValue value table)
+    traits: DetectorTraits                # which of them estimate a force, a direction
     messages: frozenset[str]              # the contract's messages
     has_dut: bool
     has_golden: bool
@@ -45,7 +48,11 @@ def _scoring(sources: MetricSources) -> dict[str, str]:
     if not sources.has_dut:
         return {}
     out = {f"{d}.{q}": unit for d in sources.detectors for q, unit in DETECTOR_METRICS.items()}
-    out.update({f"{d}.{q}": unit for d in sources.detectors if d in FORCE_DETECTORS for q, unit in FORCE_METRICS.items()})
+    for detector in sources.detectors:
+        if detector in sources.traits.force:
+            out.update({f"{detector}.{q}": unit for q, unit in FORCE_METRICS.items()})
+        if detector in sources.traits.direction:
+            out.update({f"{detector}.{q}": unit for q, unit in DIRECTION_METRICS.items()})
     return out
 
 
@@ -100,9 +107,9 @@ def metric_unit(name: str) -> str | None:
             return unit
     match = _DETECTOR_METRIC.match(name)
     if match:
-        return {**DETECTOR_METRICS, **FORCE_METRICS}.get(match["quantity"])
+        return {**DETECTOR_METRICS, **FORCE_METRICS, **DIRECTION_METRICS}.get(match["quantity"])
     return None
 
 
-_EVERYTHING = MetricSources(FORCE_DETECTORS, frozenset({"ObstacleMapEntry", "SensorFrameStatus"}), True, True, True,
-                            True)
+_EVERYTHING = MetricSources((), DetectorTraits(), frozenset({"ObstacleMapEntry", "SensorFrameStatus"}), True, True,
+                            True, True)

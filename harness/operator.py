@@ -1,6 +1,6 @@
 """The operator above the DUT: sends the plan's goal as the contract's goal message (its parameters fill the
-message's signals by name, buscontract.goals), the enable at the start, the e-stop frame every 100 ms, tap mode
-beside a motion goal, and the setpoints of a streamed goal at its message's cycle."""
+message's signals by name, buscontract.goals), the enable at the start, the e-stop frame at its DBC cycle, tap
+mode beside a motion goal, and the setpoints of a streamed goal at its message's cycle."""
 from __future__ import annotations
 
 import can
@@ -11,7 +11,6 @@ from buscontract.goals import GoalMessage, goal_messages
 from harness.plan.schema import OperatorSection
 
 NS_PER_S = 1_000_000_000
-ESTOP_CYCLE_NS = 100_000_000
 
 
 class OperatorNode:
@@ -22,10 +21,11 @@ class OperatorNode:
         codecs = codecs_for(contract)
         self._senders = {name: E2ESender(codecs[g.message.name]) for name, g in self.goals.items()}
         self._frames = {name: self._frame_of(g, goal) for name, g in self.goals.items()
-                        if name in ("enable", goal.goal) and name != "estop" and not g.cyclic_ns}
+                        if name in ("enable", goal.goal) and name != "estop" and not g.streamed}
         if goal.tap is not None:
             self._frames["tap"] = self._encode("tap", goal.tap)
-        self._stream = self.goals[goal.goal] if self.goals[goal.goal].cyclic_ns else None
+        self._stream = self.goals[goal.goal] if self.goals[goal.goal].streamed else None
+        self._estop_cycle_ns = self.goals["estop"].cycle_ns if "estop" in self.goals else 0
         self.goal_at_ns = round(goal.at * NS_PER_S)
         self._sent_goal = False
         self._stopped = False
@@ -47,11 +47,11 @@ class OperatorNode:
         if now_ns >= self.goal_at_ns and not self._sent_goal:
             self._sent_goal = True
             self._send_goal()
-        if "estop" in self.goals and now_ns % ESTOP_CYCLE_NS == 0:
+        if self._estop_cycle_ns and now_ns % self._estop_cycle_ns == 0:
             self._send("estop", self._senders["estop"].encode((int(self._stopped),)))
         stream = self._stream
-        if stream is not None and now_ns >= self.goal_at_ns and now_ns % stream.cyclic_ns == 0:
-            self._send(stream.goal, self._senders[stream.goal].encode(self._setpoint(now_ns / NS_PER_S)))
+        if stream is not None and now_ns >= self.goal_at_ns and now_ns % stream.cycle_ns == 0:
+            self._send(stream.goal, self._encode(stream.goal, stream.row_values(self._setpoint(now_ns / NS_PER_S))))
 
     def _send_goal(self) -> None:
         name = self.goal.goal

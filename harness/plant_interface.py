@@ -42,9 +42,6 @@ class PlantInterface:
     half_spaces: SlotGroup
     spheres: SlotGroup
 
-    def site_output(self, site: int, quantity: str) -> str:
-        return f"site_{site}_{quantity}"
-
     def site_vector(self, site: int, quantity: str) -> list[str]:
         return [f"site_{site}_{quantity}_{a}" for a in XYZ]
 

@@ -9,7 +9,7 @@ from typing import Any
 
 import can
 
-from buscontract.codec import codecs_for
+from buscontract.codec import CodecError, codecs_for
 from buscontract.contract import ContractError
 from buscontract.e2e import E2EChecker, E2ESender
 from buscontract.events import ContactEvent, EventEncoder, detector_ids
@@ -44,6 +44,13 @@ class ThresholdNode:
         if missing:
             raise ConfigError(f"ThresholdNode: config needs {', '.join(missing)}")
         cfg = self.config
+        for key in ("contract", "message", "signal", "detector", "command_message", "mode"):
+            if not isinstance(cfg[key], str):
+                raise ConfigError(f"ThresholdNode: config.{key} = {cfg[key]!r} is not a name")
+        for key in ("threshold", "refractory"):
+            value = cfg[key]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < math.inf:
+                raise ConfigError(f"ThresholdNode: config.{key} = {value!r} is not a finite number >= 0")
         try:
             codecs = codecs_for(cfg["contract"])
         except ContractError as error:
@@ -60,7 +67,12 @@ class ThresholdNode:
         self.signal_index = self.codec.index(cfg["signal"])
         self.checker = E2EChecker(self.codec)
         self.command = E2ESender(codecs[cfg["command_message"]])
+        try:   # the constant command must encode (its length, types and ranges), as every step will send it
+            E2ESender(self.command.codec).encode(cfg["command"])
+        except (CodecError, TypeError, ValueError) as error:
+            raise ConfigError(f"ThresholdNode: config.command = {cfg['command']!r}: {error}") from None
         self.events = EventEncoder(cfg["contract"])
+        self.frames = {codec.frame_id: codec for codec in codecs.values()}     # each frame goes out as its DBC says
         self.sync = SyncConvention.for_robot(cfg["contract"])
         self.last_sync = None
         self.first: float | None = None
@@ -112,7 +124,7 @@ class ThresholdNode:
                 self._send(frame_id, data)
 
     def _send(self, frame_id: int, data: bytes) -> None:
-        self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, check=False))
+        self.bus.send(self.frames[frame_id].frame(data))
 
 
 def _contract(config: dict[str, Any]) -> str:

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from buscontract.contract import dbc_path, diag_signals
-from buscontract.events import detector_ids
+from buscontract.events import detector_ids, detector_traits
 from harness import golden
 from harness.environment import obstacle_models
 from harness.measurements import Measurement, judge
@@ -21,6 +21,7 @@ from harness.metrics import metric_unit
 from harness.plan.loaded import LoadedPlan
 from harness.plant import PROJECT_ROOT, find_fmu
 from harness.scoring import score_all
+from harness.traces import diag_message_signals
 from harness.truth import truth_episodes
 
 VERSIONED = ("fmpy", "python-can", "cantools", "numpy", "pydantic", "pyarrow")
@@ -110,7 +111,8 @@ def compute_metrics(loaded: LoadedPlan, record) -> tuple[dict[str, float], list[
     plan = loaded.plan
     episodes = truth_episodes(record.traces, plan.plan.step, loaded.interface) if record.traces else []
     metrics, events = score_all(_scored_detectors(loaded, record), episodes, record.detections,
-                                record.step_count * plan.plan.step, plan.plan.window)
+                                record.step_count * plan.plan.step, plan.plan.window,
+                                detector_traits(loaded.robot.contract))
     metrics["truth.episodes"] = float(len(episodes))
     metrics.update(record.bus)
     metrics.update(record.safety)
@@ -134,14 +136,14 @@ def build_result(loaded: LoadedPlan, options, record, baseline=None) -> Result:
     metrics, events = compute_metrics(loaded, record) if record.verdict_error is None or record.traces else ({}, [])
     comparison = None
     if plan.golden is not None and record.traces and record.verdict_error is None:
-        comparison = golden.compare(record.traces, plan.golden)
+        comparison = golden.compare(record.traces, plan.golden, loaded.path)
         metrics["golden.max_deviation"] = comparison.normalized
     measurements = _measurements(loaded, metrics, comparison)
     verdict, reason = _verdict(record, measurements, comparison)
     result = Result(plan.plan.name, loaded.path, loaded.sha256, verdict, reason,
                     plan.plan.seed if options.seed is None else options.seed, measurements, events, record.timing,
                     provenance(loaded, record.dut_info), dict(record.artifacts), list(plan.plan.tags),
-                    _golden_summary(plan, comparison), _dut_summary(loaded, record), plan.plan.step)
+                    _golden_summary(loaded, comparison), _dut_summary(loaded, record), plan.plan.step)
     if baseline is not None:
         result.artifacts["baseline_traces"] = baseline.artifacts.get("traces", "")
     return result
@@ -149,15 +151,16 @@ def build_result(loaded: LoadedPlan, options, record, baseline=None) -> Result:
 
 def _dut_summary(loaded: LoadedPlan, record) -> dict[str, Any]:
     """What the record says of the DUT, and which trace column holds each detector's output (the report's)."""
-    columns = {d: f"diag.{signal}" for d, signal in diag_signals(loaded.robot.contract).items()}
+    recorded = set(diag_message_signals(loaded.robot.contract))       # the trace holds the diag message's signals
+    columns = {d: f"diag.{signal}" for d, signal in diag_signals(loaded.robot.contract).items() if signal in recorded}
     return {**record.dut_info, "diag_columns": columns} if columns else dict(record.dut_info)
 
 
-def _golden_summary(plan, comparison) -> dict[str, Any] | None:
+def _golden_summary(loaded: LoadedPlan, comparison) -> dict[str, Any] | None:
     if comparison is None:
         return None
-    spec = plan.golden
-    return {**asdict(comparison), "trace": spec.trace, "path": str(golden.golden_path(spec)),
+    spec = loaded.plan.golden
+    return {**asdict(comparison), "trace": spec.trace, "path": str(golden.golden_path(spec, loaded.path)),
             "signals": list(spec.signals), "decimate": spec.decimate}
 
 

@@ -10,14 +10,15 @@ from typing import Callable
 
 import can
 
-from buscontract.busspec import open_bus
-from buscontract.sync import DutVersion, SyncConvention
+from buscontract.busspec import HUB, open_bus, parse_bus_spec
+from buscontract.sync import ANNOUNCE_PERIOD, DutVersion, SyncConvention
 from harness.bus.direct import DirectChannel
 from harness.bus.faults import BuiltFaults
 from harness.bus.network import LockstepNetwork
 from harness.bus.vtime import timestamp_of
 
 RIG_NODES = ("plant", "operator", "sync")
+JOIN_LINGER = 1.5          # announcement periods the join listens on after the first Version (for a second DUT)
 
 
 class DutError(RuntimeError):
@@ -30,6 +31,14 @@ class DutTimeout(DutError):
 
 class DutRefused(DutError):
     """The DUT that joined speaks another major version of the bus contract."""
+
+
+class DutConflict(DutError):
+    """A second DUT answers on the bus: a SYNC echoed twice, or another DUT's Version after the join."""
+
+
+class BusLost(RuntimeError):
+    """The external bus went away during the run (the hub closed the connection or the interface failed)."""
 
 
 class LockstepRig:
@@ -97,10 +106,13 @@ class ExternalRig:
     external = True
 
     def __init__(self, spec: str, contract: str, listeners: list, heartbeat_timeout: float,
-                 join_timeout: float | None = None):
+                 join_timeout: float | None = None, dut_command: str | None = None):
         self.spec = spec
         self.contract = contract
+        self.dut_command = dut_command     # how to start the plan's DUT (named when none joins)
         self.convention = SyncConvention.for_robot(contract)
+        parsed = parse_bus_spec(spec)
+        self.where = f"the hub at {parsed.host}:{parsed.port}" if parsed.kind == HUB else f"the bus {spec}"
         self.connection = open_bus(spec, "rig")
         self.listeners: list[Callable[[can.Message], None]] = list(listeners)
         self.timeout = heartbeat_timeout
@@ -111,10 +123,26 @@ class ExternalRig:
         self.dut_bus = self.dut_diag = None
         self.last_heartbeat: int | None = None
         self.dut_version: DutVersion | None = None     # from the Version frame the DUT joined with
+        self.versions: list[DutVersion] = []            # every distinct Version seen (two DUTs: two, if they differ)
+        self._awaited: int | None = None                # the counter of the last SYNC sent, until it is echoed
 
     def send(self, message: can.Message) -> None:
-        self.connection.send(message)
+        try:
+            self.connection.send(message)
+        except can.CanError as error:
+            raise self._lost(error) from None
+        if message.arbitration_id == self.convention.sync.frame_id and not message.is_error_frame:
+            self._awaited = self.convention.decode_sync(bytes(message.data)).counter
         self._log(message)
+
+    def _recv(self, timeout: float) -> can.Message | None:
+        try:
+            return self.connection.recv(timeout)
+        except can.CanError as error:
+            raise self._lost(error) from None
+
+    def _lost(self, error: Exception) -> BusLost:
+        return BusLost(f"{self.where} closed the connection (t = {self.now_ns / 1e9:.3f} s): {error}")
 
     def _log(self, message: can.Message) -> None:
         stamped = can.Message(timestamp=timestamp_of(self.now_ns), arbitration_id=message.arbitration_id,
@@ -129,10 +157,33 @@ class ExternalRig:
         self._log(message)
         self.buses["plant"].rx.append(message)
         self._observed.append(message)
-        if message.arbitration_id == self.convention.heartbeat.frame_id and not message.is_error_frame:
+        if message.is_error_frame:
+            return
+        if message.arbitration_id == self.convention.heartbeat.frame_id:
             heartbeat = self.convention.decode_heartbeat(bytes(message.data))
             if heartbeat.ready:   # a not-ready heartbeat is the DUT's announcement: it closes no step
+                if heartbeat.sync_counter != self._awaited:
+                    # one DUT echoes each SYNC once, before the rig sends the next: this echo is a second DUT's
+                    counter = heartbeat.sync_counter
+                    raise DutConflict(self._conflict(
+                        f"SYNC counter {counter} was echoed twice" if counter == self.last_heartbeat else
+                        f"a heartbeat echoed SYNC counter {counter}, which the rig was not waiting for"))
+                self._awaited = None
                 self.last_heartbeat = heartbeat.sync_counter
+        elif message.arbitration_id == self.convention.version.frame_id:
+            version = self.convention.decode_version(bytes(message.data))
+            if version not in self.versions:
+                self.versions.append(version)
+            if self.dut_version is not None and version != self.dut_version:
+                raise DutConflict(self._conflict("another DUT announced itself"))
+
+    def _conflict(self, what: str) -> str:
+        joined = self.dut_version
+        others = [v for v in self.versions if v != joined]
+        second = f"version {_describe(others[0])}" if others else "no Version other than the first seen"
+        first = f"version {_describe(joined)}" if joined is not None else "not announced"
+        return (f"two DUTs answer on {self.spec}: {what} (t = {self.now_ns / 1e9:.3f} s): the DUT that joined "
+                f"({first}) and a second one ({second}); stop one of them")
 
     def join(self) -> DutVersion:
         """Before SYNC 0: wait for the DUT to announce itself (its Version frame, which a DUT process repeats until
@@ -142,12 +193,12 @@ class ExternalRig:
         while self.dut_version is None:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
+                start = (f"`{self.dut_command}`" if self.dut_command else
+                         f"`python -m <module of the plan's [dut] node> --bus {self.spec}` with the plan's "
+                         f"`--preset NAME` and `--config JSON`")
                 raise DutTimeout(f"no DUT joined {self.spec} within {self.join_timeout:g} s (none announced its "
-                                 f"Version): start the DUT on that bus, before the rig or just after it, as "
-                                 f"`python -m <module of the plan's [dut] node> --bus {self.spec}` with the plan's "
-                                 f"`--preset NAME` and `--config JSON`, e.g. `python -m harness.reference --bus "
-                                 f"{self.spec} --config '{{\"contract\": …}}'`")
-            message = self.connection.recv(min(remaining, 0.05))
+                                 f"Version): start the DUT on that bus, before the rig or just after it, as {start}")
+            message = self._recv(min(remaining, 0.05))
             if message is None:
                 continue
             self._route(message)
@@ -157,11 +208,17 @@ class ExternalRig:
         if theirs is not None and theirs[0] != ours[0]:
             raise DutRefused(f"the DUT on {self.spec} speaks bus contract {theirs[0]}.{theirs[1]}, this rig's "
                              f"contract {self.contract!r} is {ours[0]}.{ours[1]}: the major versions must match")
+        # one more announcement period: every DUT announcing on the bus is heard (another's Version ends the run)
+        linger = time.monotonic() + JOIN_LINGER * ANNOUNCE_PERIOD
+        while (remaining := linger - time.monotonic()) > 0:
+            message = self._recv(min(remaining, 0.05))
+            if message is not None:
+                self._route(message)
         return self.dut_version
 
     def advance(self, t_ns: int) -> None:
         self.now_ns = t_ns
-        while (message := self.connection.recv(0.0)) is not None:
+        while (message := self._recv(0.0)) is not None:
             self._route(message)
 
     def wait_for_heartbeat(self, counter: int, t_ns: int) -> None:
@@ -173,7 +230,7 @@ class ExternalRig:
             if remaining <= 0:
                 raise DutTimeout(f"the DUT on {self.spec} did not echo SYNC counter {counter} within "
                                  f"{self.timeout:g} s (t = {t_ns / 1e9:.3f} s)")
-            message = self.connection.recv(min(remaining, 0.05))
+            message = self._recv(min(remaining, 0.05))
             if message is not None:
                 self._route(message)
 
@@ -185,3 +242,8 @@ class ExternalRig:
         self.connection.shutdown()
         for bus in self.buses.values():
             bus.shutdown()
+
+
+def _describe(version: DutVersion) -> str:
+    contract = f", contract {version.contract_text}" if version.contract_text is not None else ""
+    return f"{version.software_text}{contract}"

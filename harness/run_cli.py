@@ -1,11 +1,16 @@
 """`harness run`, `harness plan schema`, `harness golden update` and `harness report`: plans in, verdicts out.
-Exit 0 all passed, 1 any failed, 2 bad input (one line, no traceback), 3 a run ended in error."""
+Exit 0 all passed, 1 any failed, 2 bad input (one line, no traceback), 3 a run ended in error or was interrupted.
+A signal (SIGINT/SIGTERM) stops loading or a run's steps; everything after (scoring, result.json, report, JUnit)
+is written whole, and further signals are ignored until it is (harness.interrupts)."""
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
-import signal
+import re
+import stat
 import sys
+import tomllib
 from dataclasses import replace
 from pathlib import Path
 
@@ -18,11 +23,13 @@ from harness.outputs.sinks import write_outputs
 from harness.plan.schema import json_schema
 from harness.result import Result, read_result_json, write_result_json
 from harness.dut_loader import DutLoadError
-from harness.runner import RunOptions, execute_plan, run_plan
+from harness.interrupts import INTERRUPTS
+from harness.runner import RunOptions, check_runnable, execute_plan, run_plan
 from harness.sensors.kinds import SensorSpecError
 
 BAD_INPUT = (PlanError, DutLoadError, BusOpenError, BusFaultError, MappingError, SensorSpecError, ValueError)
 EXIT = {"pass": 0, "fail": 1, "error": 3}
+LOG_FORMATS = ("blf", "log", "asc")     # harness.bus.recorder.FORMATS: BLF, candump, ASC
 
 
 def add_run_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,13 +42,9 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run against a DUT in another process on --bus (it steps on SYNC)")
     parser.add_argument("--heartbeat-timeout", type=float, default=5.0, metavar="S",
                         help="external DUT: seconds to wait for each heartbeat (default 5)")
+    parser.add_argument("--log-format", choices=LOG_FORMATS, default="blf",
+                        help="the CAN log: can.blf (default), can.log (candump, for `cantools decode`) or can.asc")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def _install_signal_handlers() -> None:
-    def interrupt(signum, frame):
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, interrupt)
 
 
 def _options(args: argparse.Namespace) -> RunOptions:
@@ -49,7 +52,8 @@ def _options(args: argparse.Namespace) -> RunOptions:
     if args.dut == "external" and spec.kind == "lockstep":
         raise ValueError("--dut external needs a bus another process can join: --bus hub (or a real interface)")
     return RunOptions(bus=args.bus, seed=args.seed, dut=args.dut, out_dir=args.out,
-                      heartbeat_timeout=args.heartbeat_timeout, progress=not args.no_progress)
+                      heartbeat_timeout=args.heartbeat_timeout, progress=not args.no_progress,
+                      log_format=getattr(args, "log_format", "blf"))
 
 
 def summary_line(result: Result) -> str:
@@ -60,31 +64,101 @@ def summary_line(result: Result) -> str:
 
 
 def main_run(args: argparse.Namespace) -> int:
-    _install_signal_handlers()
+    with INTERRUPTS.installed() as interrupts:
+        return _main_run(args, interrupts)
+
+
+def _main_run(args: argparse.Namespace, interrupts) -> int:
     try:
         options = _options(args)
-        loaded = [load_plan(path) for path in args.plans]
     except BAD_INPUT as error:
         print(f"harness run: {error}", file=sys.stderr)
         return 2
-    worst = 0
-    results = []
-    for plan in loaded:
-        try:
-            result = run_plan(plan, options)
-        except BAD_INPUT as error:
-            print(f"harness run: {error}", file=sys.stderr)
-            return 2
-        write_outputs(result, Path(args.out))
-        results.append(result)
-        print(summary_line(result), flush=True)
-        worst = max(worst, EXIT[result.verdict])
-        if result.reason == "interrupted":
-            break
-    if len(results) > 1:
-        from harness.outputs.junit import write_junit
-        write_junit(results, Path(args.out) / "junit.xml")
-    return worst
+    loaded: list[LoadedPlan] = []
+    path = args.plans[0]
+    try:
+        with interrupts.interruptible():          # importing a plan's DUT module can take seconds
+            for path in args.plans:
+                loaded.append(load_plan(path))
+                check_runnable(loaded[-1], options)     # refused before any plan runs, not half-way
+    except BAD_INPUT as error:
+        print(f"harness run: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return _interrupted_while_loading(path, args)
+    # from here a signal stops only a run's steps (Run.execute); scoring and every output are written whole
+    with interrupts.shielded():
+        worst = 0
+        results = []
+        for plan in loaded:
+            _announce_external_dut(plan, options)
+            try:
+                result = run_plan(plan, options)
+            except BAD_INPUT as error:
+                print(f"harness run: {error}", file=sys.stderr)
+                return 2
+            write_outputs(result, Path(args.out))
+            results.append(result)
+            print(summary_line(result), flush=True)
+            worst = max(worst, EXIT[result.verdict])
+            if interrupts.received:
+                break
+        if len(results) > 1:
+            from harness.outputs.junit import write_junit
+            write_junit(results, Path(args.out) / "junit.xml")
+        if interrupts.take():
+            left = len(loaded) - len(results)
+            if left:
+                print(f"harness run: interrupted: {left} plan{'s' if left > 1 else ''} not run", file=sys.stderr)
+                worst = EXIT["error"]
+        return worst
+
+
+def _announce_external_dut(loaded: LoadedPlan, options: RunOptions) -> None:
+    """Before a run waits for an external DUT: the one command that starts it (stderr)."""
+    if (options.dut or loaded.plan.dut.node) != "external":
+        return
+    from harness.dut_command import dut_bus, dut_command
+    from harness.runner import external_bus_spec
+
+    spec = external_bus_spec(options.bus, loaded.robot.bus)     # an FD robot's DUT joins as FD too
+    command = dut_command(loaded, spec)
+    where = dut_bus(spec)
+    if command is None:
+        print(f"harness run: {loaded.plan.plan.name} waits for its DUT on {where} (the plan and its robot name no "
+              f"DUT node to start)", file=sys.stderr, flush=True)
+        return
+    print(f"harness run: {loaded.plan.plan.name} waits for its DUT on {where}; start it with:\n  {command}",
+          file=sys.stderr, flush=True)
+
+
+_PLAN_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")     # the schema's plan.name, so the folder is safe
+
+
+def _interrupted_while_loading(path: str, args: argparse.Namespace) -> int:
+    """A signal while loading `path`: one line, exit 3, and out/<name>/result.json saying so if the file names
+    its plan."""
+    reason = "interrupted while loading the plan"
+    print(f"harness run: {path}: {reason}", file=sys.stderr)
+    try:
+        info = Path(path).stat()
+        if not stat.S_ISREG(info.st_mode) or info.st_size > 1 << 20:   # as the loader: no FIFO, nothing huge
+            return EXIT["error"]
+        raw = Path(path).read_bytes()
+        data = tomllib.loads(raw.decode("utf-8"))
+        name = data["plan"]["name"]
+        seed = data["plan"].get("seed", 0) if args.seed is None else args.seed
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, KeyError, TypeError, AttributeError):
+        return EXIT["error"]
+    if not isinstance(name, str) or not _PLAN_NAME.match(name):
+        return EXIT["error"]
+    from harness.result import _git_commit
+
+    result = Result(name, str(path), hashlib.sha256(raw).hexdigest(), "error", reason,
+                    seed if isinstance(seed, int) else 0, [], [], {}, {"git": _git_commit()})
+    write_outputs(result, Path(args.out))
+    print(summary_line(result), flush=True)
+    return EXIT["error"]
 
 
 def main_schema(args: argparse.Namespace) -> int:
@@ -98,7 +172,7 @@ def main_golden_update(args: argparse.Namespace) -> int:
     from harness.result import build_result
 
     try:
-        loaded = load_plan(args.plan)
+        loaded = load_plan(args.plan, golden_must_exist=False)   # it writes the golden file
         if loaded.plan.golden is None:
             raise PlanError(f"{args.plan}: golden: the plan has no [golden] section")
         options = RunOptions(out_dir=args.out, progress=False)
@@ -109,14 +183,15 @@ def main_golden_update(args: argparse.Namespace) -> int:
     if record.verdict_error:
         print(f"harness golden update: the run ended in error: {record.verdict_error}", file=sys.stderr)
         return 3
-    path, previous = golden.update(record.traces, loaded.plan.golden)
+    path, previous = golden.update(record.traces, loaded.plan.golden, loaded.path)
     result = build_result(loaded, options, record)
     folder = write_outputs(result, Path(args.out))
     spec = result.golden or {}
     (folder / "report.html").write_text(render_report(read_result_json(folder / "result.json"), record.traces,
                                                       golden_old=previous, golden_spec=spec, step=result.step))
-    print(f"golden: wrote {path} ({len(loaded.plan.golden.signals)} signals); report with the previous curves: "
-          f"{folder / 'report.html'}")
+    report = ("report with the previous curves dashed" if previous is not None else
+              "report (there were no previous curves)")
+    print(f"golden: wrote {path} ({len(loaded.plan.golden.signals)} signals); {report}: {folder / 'report.html'}")
     return 0
 
 

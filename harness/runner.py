@@ -20,6 +20,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from buscontract.codec import codecs_for
+from buscontract.busspec import BusOpenError, parse_bus_spec
 from buscontract.contract import load_database
 from buscontract.events import EventAssembler
 from buscontract.sync import SyncConvention, SyncSender
@@ -28,12 +29,13 @@ from harness.bus.plant_nodes import ActuatorReceiver, SensorPublisher
 from harness.bus.recorder import Recorder
 from harness.dut_loader import DutLoadError, load_dut_class
 from harness.environment import Environment
+from harness.interrupts import INTERRUPTS
 from harness.operator import OperatorNode
 from harness.plan.schema import Plan
 from harness.plant import FMUError, Plant, find_fmu
-from harness.rigbus import DutError, DutTimeout, ExternalRig, LockstepRig
+from harness.rigbus import BusLost, DutConflict, DutError, DutTimeout, ExternalRig, LockstepRig
 from harness.sensors.chain import SensorChain, SensorFault
-from harness.traces import DIAG_MESSAGE, TraceRecorder, diag_signals
+from harness.traces import DIAG_MESSAGE, TraceRecorder, diag_message_signals
 
 NS_PER_S = 1_000_000_000
 PROGRESS_AFTER_S = 5.0
@@ -48,6 +50,7 @@ class RunOptions:
     heartbeat_timeout: float = 5.0       # external DUT: seconds to wait for each heartbeat
     baseline: bool = False               # internal: the no-contact baseline run of a plan
     progress: bool = False               # a progress bar on stderr for runs longer than a few seconds
+    log_format: str = "blf"              # the CAN log's suffix: blf, log (candump) or asc
 
 
 @dataclass
@@ -85,6 +88,16 @@ def _bus_faults(plan: Plan, contract: str, seed: int) -> BuiltFaults:
         specs.append(spec)
     ids = {m.name: m.frame_id for m in load_database(contract).messages}
     return build_bus_faults(specs, ids, None, seed)
+
+
+def external_bus_spec(spec: str, bus) -> str:
+    """The bus spec with CAN FD switched on when the robot's main bus is FD (robot description `[bus]`), so an FD
+    robot joins the hub or an interface as FD without the user repeating it."""
+    parsed = parse_bus_spec(spec)
+    if not bus.fd or parsed.fd or parsed.kind == "lockstep":
+        return spec
+    options = f"fd=1&data_bitrate={bus.data_bitrate}" if parsed.data_bitrate is None else "fd=1"
+    return spec + ("&" if "?" in spec else "?") + options
 
 
 class RunObserver(Protocol):
@@ -155,8 +168,9 @@ class Run:
         self.env_sources = [self.binding.output_index[n] for n in self.environment.reaction_names]
         self.truth_now = [0.0] * len(self.sensor_sources)
         self.measured = [0.0] * len(self.sensor_sources)
+        # the traces exist before the bus and its log: a run stopped while the bus is built still writes both
+        self.traces = TraceRecorder(self.n_steps + 1, outputs, self.sensors.channels, diag_message_signals(self.contract))
         self._build_bus(parameters)
-        self.traces = TraceRecorder(self.n_steps + 1, outputs, self.sensors.channels, diag_signals(self.contract))
         for observer in self.observers:
             getattr(observer, "built", _ignore)(self)
 
@@ -169,10 +183,14 @@ class Run:
         listeners = []
         if self.artifact_dir is not None:
             self.artifact_dir.mkdir(parents=True, exist_ok=True)
-            self.recorder = Recorder(self.artifact_dir / "can.blf")
+            self.recorder = Recorder(self._can_log())
             listeners.append(self.recorder)
         if self.dut_mode == "external":
-            self.rig = ExternalRig(self.options.bus, self.contract, listeners, self.options.heartbeat_timeout)
+            from harness.dut_command import dut_command
+
+            spec = external_bus_spec(self.options.bus, self.robot.bus)
+            self.rig = ExternalRig(spec, self.contract, listeners, self.options.heartbeat_timeout,
+                                   dut_command=dut_command(self.loaded, spec))
         else:
             faults = _bus_faults(self.plan, self.contract, self.seed)
             self.bus_faults = faults
@@ -186,7 +204,7 @@ class Run:
         self.operator = OperatorNode(buses["operator"], self.contract, self.plan.operator)
         self.sync_convention = SyncConvention.for_robot(self.contract)
         self.sync = SyncSender(self.sync_convention)
-        diag = diag_signals(self.contract)
+        diag = diag_message_signals(self.contract)
         self.diag_codec = codecs_for(self.contract, diag=True).get(DIAG_MESSAGE) if diag else None
         self.diag_row = [math.nan] * len(diag)
         self.dut = self._build_dut()
@@ -205,37 +223,50 @@ class Run:
     # --- the loop --------------------------------------------------------------------------------------------
 
     def execute(self) -> RunRecord:
-        started = time.perf_counter()
-        step_times = np.zeros(self.n_steps)
-        error = None
-        try:
-            self._build()
-            bar = self._progress_bar()
-            for n in range(self.n_steps):
-                t0 = time.perf_counter()
-                self._step(n)
-                step_times[n] = time.perf_counter() - t0
-                if bar is not None and n % 1000 == 999:
-                    bar.update(1000 * self.h_ns / NS_PER_S)
-            if bar is not None:
-                bar.close()
-            self._record_row(self.n_steps, self.n_steps * self.h_ns, diag=False)
-        except KeyboardInterrupt:
-            error = "interrupted"
-        except FMUError as failure:
-            error = str(failure)
-        except DutTimeout as failure:
-            error = f"DUT timeout: {failure}"
-        except DutError as failure:
-            error = f"DUT refused: {failure}"
-        except DutLoadError:
-            raise
-        except Exception as failure:  # a DUT that raises ends its run, never the campaign
-            error = f"the run failed: {type(failure).__name__}: {failure}"
-        finally:
-            self._close()
-        wall = time.perf_counter() - started
-        return self._record(error, wall, step_times)
+        """Build, step, close, record. A signal (SIGINT/SIGTERM) stops only the build and the steps; one that comes
+        while the run closes and records waits until the log and the traces are written, and the run is then
+        "interrupted" too (harness.interrupts)."""
+        with INTERRUPTS.installed() as interrupts, interrupts.shielded():
+            started = time.perf_counter()
+            step_times = np.zeros(self.n_steps)
+            error = None
+            try:
+                with interrupts.interruptible():
+                    self._build()
+                    self._steps(step_times)
+            except KeyboardInterrupt:
+                error = "interrupted"
+            except FMUError as failure:
+                error = str(failure)
+            except (BusLost, DutConflict, BusOpenError) as failure:   # the hub gone, two DUTs, no hub
+                error = str(failure)
+            except DutTimeout as failure:
+                error = f"DUT timeout: {failure}"
+            except DutError as failure:
+                error = f"DUT refused: {failure}"
+            except DutLoadError:
+                raise
+            except Exception as failure:  # a DUT that raises ends its run, never the campaign
+                error = f"the run failed: {type(failure).__name__}: {failure}"
+            finally:
+                self._close()
+            wall = time.perf_counter() - started
+            record = self._record(error, wall, step_times)
+            if interrupts.take() and record.verdict_error is None:
+                record.verdict_error = "interrupted"     # the signal came after the last step: the record is whole
+            return record
+
+    def _steps(self, step_times: np.ndarray) -> None:
+        bar = self._progress_bar()
+        for n in range(self.n_steps):
+            t0 = time.perf_counter()
+            self._step(n)
+            step_times[n] = time.perf_counter() - t0
+            if bar is not None and n % 1000 == 999:
+                bar.update(1000 * self.h_ns / NS_PER_S)
+        if bar is not None:
+            bar.close()
+        self._record_row(self.n_steps, self.n_steps * self.h_ns, diag=False)
 
     def _progress_bar(self):
         if not self.options.progress or self.plan.plan.duration < PROGRESS_AFTER_S:
@@ -287,6 +318,9 @@ class Run:
         self.traces.record(n, t_ns / NS_PER_S, self.binding.outputs, self.measured, self.diag_row if diag else None)
         self.diag_row = [math.nan] * len(self.diag_row)
 
+    def _can_log(self) -> Path:
+        return self.artifact_dir / f"can.{self.options.log_format}"
+
     def _close(self) -> None:
         """Close whatever the build got to make (a run can fail half-built): bus, log, plant."""
         for resource in (self.rig, self.recorder, self.plant):
@@ -308,7 +342,7 @@ class Run:
             from harness.traces import write_table
 
             write_table(traces, self.artifact_dir / "traces.parquet")
-            artifacts = {"can_log": str(self.artifact_dir / "can.blf"),
+            artifacts = {"can_log": str(self._can_log()),
                          "traces": str(self.artifact_dir / "traces.parquet")}
         return RunRecord(self.plan.plan.name, error, self.plan.plan.duration, steps_done, traces,
                          self._detections(), dict(self.events.map),
@@ -348,7 +382,7 @@ class Run:
                 "dut.frames_wrong_length": float(status.wrong_length)}
 
     def _dut_info(self) -> dict[str, Any]:
-        dut = getattr(self, "dut", None)
+        dut = self.dut
         info: dict[str, Any] = {"node": self.dut_mode, "preset": self.plan.dut.preset}
         if dut is not None:
             info["version"] = ".".join(str(v) for v in getattr(dut, "version", ()))
@@ -358,7 +392,7 @@ class Run:
             thresholds = getattr(dut, "thresholds", None)
             if thresholds:
                 info["thresholds"] = dict(thresholds)
-        announced = getattr(getattr(self, "rig", None), "dut_version", None)
+        announced = getattr(self.rig, "dut_version", None)         # an external rig reads the DUT's Version
         if announced is not None:   # an external DUT: what its Version frame said when it joined
             info["version"] = announced.software_text
             if announced.contract_text is not None:
@@ -374,13 +408,22 @@ def execute_plan(loaded, options: RunOptions) -> RunRecord:
     return Run(loaded, options).execute()
 
 
+def check_runnable(loaded, options: RunOptions) -> None:
+    """What only the run options can rule out (ValueError: bad input). An external DUT joins once: it could not
+    be told to start again for a plan's no-contact baseline run."""
+    if loaded.plan.plan.baseline and (options.dut or loaded.plan.dut.node) == "external":
+        raise ValueError(f"{loaded.path}: plan.baseline: a baseline run needs an in-process DUT, not an external one")
+
+
 def run_plan(loaded, options: RunOptions = RunOptions()):
     """Run a plan (and its no-contact baseline when it asks for one), score it, write its outputs; the Result."""
     from harness.result import build_result
 
-    if loaded.plan.plan.baseline and (options.dut or loaded.plan.dut.node) == "external":
-        # an external DUT joins once: it could not be told to start again for the no-contact run
-        raise ValueError(f"{loaded.path}: plan.baseline: a baseline run needs an in-process DUT, not an external one")
+    check_runnable(loaded, options)
     record = execute_plan(loaded, options)
-    baseline = execute_plan(loaded, replace(options, baseline=True)) if loaded.plan.plan.baseline else None
+    baseline = None
+    if loaded.plan.plan.baseline and record.verdict_error is None and not INTERRUPTS.received:
+        baseline = execute_plan(loaded, replace(options, baseline=True))
+        if baseline.verdict_error is not None:   # an interrupted (or failed) baseline: the report goes without it
+            baseline = None
     return build_result(loaded, options, record, baseline)

@@ -10,6 +10,8 @@ from typing import Sequence
 
 import numpy as np
 
+from buscontract.events import DetectorTraits
+
 CONTACT_FORCE = 0.05     # N
 MERGE_GAP = 0.05         # s
 
@@ -52,21 +54,26 @@ class DetectorScore:
     force_errors: list[float] = field(default_factory=list)
     direction_errors: list[float] = field(default_factory=list)
     detections: int = 0
+    estimates_force: bool = False         # the contract's traits: the event magnitude is a force [N]
+    estimates_direction: bool = False     # the events carry a direction
 
     def metrics(self) -> dict[str, float]:
         nan = math.nan
-        return {
+        out = {
             f"{self.detector}.recall": self.true_positives / self.episodes if self.episodes else nan,
             f"{self.detector}.false_alarms": float(self.false_alarms),
             f"{self.detector}.false_alarm_rate": self.false_alarms / self.non_contact_time
             if self.non_contact_time > 0 else nan,
             f"{self.detector}.latency_median": float(np.median(self.latencies)) if self.latencies else nan,
             f"{self.detector}.latency_p95": float(np.percentile(self.latencies, 95)) if self.latencies else nan,
-            f"{self.detector}.force_error": float(np.mean(self.force_errors)) if self.force_errors else nan,
-            f"{self.detector}.direction_error": float(np.mean(self.direction_errors))
-            if self.direction_errors else nan,
             f"{self.detector}.detections": float(self.detections),
         }
+        if self.estimates_force:
+            out[f"{self.detector}.force_error"] = float(np.mean(self.force_errors)) if self.force_errors else nan
+        if self.estimates_direction:
+            out[f"{self.detector}.direction_error"] = (float(np.mean(self.direction_errors))
+                                                       if self.direction_errors else nan)
+        return out
 
 
 def episodes_from_mask(times: Sequence[float], in_contact: Sequence[bool], step: float,
@@ -98,15 +105,14 @@ def _project_out(vector: Sequence[float], normal: Sequence[float] | None) -> tup
     return tuple(v - along * n for v, n in zip(vector, normal))
 
 
-PROJECTED_DETECTORS = ("dim",)   # directions these detectors cannot see along n_c (MODELS.md §2)
-FORCE_DETECTORS = ("dim", "torque")  # detectors whose event magnitude is a force estimate [N]
-
-
 def score_detector(detector: str, episodes: Sequence[Episode], detections: Sequence[Detection],
-                   duration: float, window: float) -> tuple[DetectorScore, list[dict]]:
-    """Score one detector; also returns the event rows of result.json (one per episode, one per false alarm)."""
+                   duration: float, window: float, traits: DetectorTraits = DetectorTraits()
+                   ) -> tuple[DetectorScore, list[dict]]:
+    """Score one detector; also returns the event rows of result.json (one per episode, one per false alarm).
+    Force and direction errors only where the contract's traits say its events carry them."""
     times = sorted((d for d in detections if d.detector == detector), key=lambda d: d.t)
-    score = DetectorScore(detector, len(episodes), detections=len(times))
+    score = DetectorScore(detector, len(episodes), detections=len(times), estimates_force=detector in traits.force,
+                          estimates_direction=detector in traits.direction)
     contact = sum(max(0.0, min(e.end, duration) - max(e.onset, 0.0)) for e in episodes)
     score.non_contact_time = max(0.0, duration - contact)
     events: list[dict] = []
@@ -119,10 +125,10 @@ def score_detector(detector: str, episodes: Sequence[Episode], detections: Seque
             latency = first.t - episode.onset
             score.latencies.append(latency)
             row.update(t_detected=first.t, latency=latency, force_est=first.magnitude)
-            if detector in FORCE_DETECTORS:
+            if detector in traits.force:
                 score.force_errors.append(abs(first.magnitude - episode.mean_force))
-            if any(first.direction):
-                normal = episode.unobservable if detector in PROJECTED_DETECTORS else None
+            if detector in traits.direction and any(first.direction):
+                normal = episode.unobservable if detector in traits.projected else None
                 score.direction_errors.append(_angle(_project_out(first.direction, normal),
                                                      _project_out(episode.impulse, normal)))
         events.append(row)
@@ -135,11 +141,12 @@ def score_detector(detector: str, episodes: Sequence[Episode], detections: Seque
 
 
 def score_all(detectors: Sequence[str], episodes: Sequence[Episode], detections: Sequence[Detection],
-              duration: float, window: float) -> tuple[dict[str, float], list[dict]]:
+              duration: float, window: float, traits: DetectorTraits = DetectorTraits()
+              ) -> tuple[dict[str, float], list[dict]]:
     metrics: dict[str, float] = {}
     events: list[dict] = []
     for detector in detectors:
-        score, rows = score_detector(detector, episodes, detections, duration, window)
+        score, rows = score_detector(detector, episodes, detections, duration, window, traits)
         metrics.update(score.metrics())
         events.extend(rows)
     events.sort(key=lambda e: (e["t_true"] if e["t_true"] is not None else e["t_detected"], e["detector"]))

@@ -15,7 +15,7 @@ from buscontract.contract import ContractError
 DIAG_MESSAGE = "DetectorOutputs"     # the contract's per-sample diagnostics message on the diag channel
 
 
-def diag_signals(contract: str) -> list[str]:
+def diag_message_signals(contract: str) -> list[str]:
     """The signals of the contract's diagnostics message (none without a diag DBC or that message)."""
     try:
         codecs = codecs_for(contract, diag=True)
@@ -27,7 +27,7 @@ def diag_signals(contract: str) -> list[str]:
 def trace_columns(variables: Mapping, channels: Sequence[str], contract: str) -> list[str]:
     outputs = [name for name, spec in variables.items() if spec.causality == "output"]
     return (["time"] + [f"truth.{n}" for n in outputs] + [f"measured.{c}" for c in channels]
-            + [f"diag.{s}" for s in diag_signals(contract)])
+            + [f"diag.{s}" for s in diag_message_signals(contract)])
 
 
 class TraceRecorder:

@@ -195,7 +195,9 @@ def test_goal_parameters_come_from_the_dbc_attributes():
     assert tap == {"TapOn": 1.0, "TapDepth": 0.1, "TapPeriod": 0.5, "TapCount": 0.0}   # TapOn fixed, count default
     assert goals["circumnutation"].data_values({"bend": 0.9, "period": 4.0, "direction": "clockwise"})[
         "CircumnutationDirection"] == 1.0
-    assert goals["trajectory"].cyclic_ns == 10_000_000 and goals["hold"].cyclic_ns == 0
+    assert goals["trajectory"].streamed and goals["trajectory"].cycle_ns == 10_000_000
+    assert not goals["hold"].streamed and not goals["estop"].streamed and goals["estop"].cycle_ns == 100_000_000
+    assert goals["trajectory"].row_values([0.1, 0.2]) == {"theta": [0.1, 0.2]}
     for values, message in (({"theta": [0.1]}, "takes 2 value"), ({"duration": 1.0, "theta": [0, 0]}, "no parameter"),
                             ({}, "required"), ({"theta": [4.0, 0.0]}, "outside")):
         with pytest.raises(GoalError, match=message):

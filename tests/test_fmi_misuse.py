@@ -1,12 +1,18 @@
-"""FMI misuse answers with an error status and a log message, never a crash: raw library calls, no fmpy guards."""
+"""FMI misuse answers with an error status and a log message, never a crash: raw library calls, no fmpy guards.
+The layer refuses what it cannot do: a substep below 1e-7 s or a non-finite parameter at initialisation; a step
+needing more than 100 000 substeps, a non-finite input or a pulse shape other than 0/1 at doStep, changing nothing."""
 from __future__ import annotations
 
 import ctypes
+import math
 
 import pytest
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                       fmi2CallbackLoggerTYPE)
 from fmpy.fmi3 import FMU3Slave
+
+from harness.plant import find_fmu
 
 OK, ERROR = 0, 3
 
@@ -19,14 +25,20 @@ class RawFmu:
         cls = FMU3Slave if version == 3 else FMU2Slave
         self.version = version
         self.messages: list[str] = []
-        self.fmu = cls(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier="Tendril",
-                       instanceName="misuse")
+        self.fmu = cls(guid=md.guid, unzipDirectory=extract(str(path)),
+                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="misuse")
         if version == 3:
             self.fmu.instantiate(logMessage=lambda env, status, cat, msg: self.messages.append(msg.decode()))
         else:
-            self.fmu.instantiate()  # fmpy's default logger prints; statuses are what is checked here
+            self.callbacks = fmi2CallbackFunctions()
+            self.callbacks.logger = fmi2CallbackLoggerTYPE(
+                lambda env, name, status, cat, msg: self.messages.append(msg.decode()))
+            self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            self.fmu.instantiate(callbacks=self.callbacks)
         self.dll, self.instance = self.fmu.dll, self.fmu.component
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.start = {v.name: float(v.start) for v in md.modelVariables if v.start is not None}
 
     def set(self, vr: int, value: float) -> int:
         vrs, values = (ctypes.c_uint32 * 1)(vr), (ctypes.c_double * 1)(value)
@@ -47,14 +59,27 @@ class RawFmu:
             return self.dll.fmi3DoStep(self.instance, t, h, True, *map(ctypes.byref, flags), ctypes.byref(last))
         return self.dll.fmi2DoStep(self.instance, t, h, True)
 
-    def initialize(self) -> None:
+    def enter_and_exit_initialization(self) -> int:
+        """Enter initialisation mode (asserted OK); the status of leaving it."""
         if self.version == 3:
             assert self.dll.fmi3EnterInitializationMode(self.instance, False, 0.0, 0.0, False, 0.0) == OK
-            assert self.dll.fmi3ExitInitializationMode(self.instance) == OK
-        else:
-            assert self.dll.fmi2SetupExperiment(self.instance, False, 0.0, 0.0, False, 0.0) == OK
-            assert self.dll.fmi2EnterInitializationMode(self.instance) == OK
-            assert self.dll.fmi2ExitInitializationMode(self.instance) == OK
+            return self.dll.fmi3ExitInitializationMode(self.instance)
+        assert self.dll.fmi2SetupExperiment(self.instance, False, 0.0, 0.0, False, 0.0) == OK
+        assert self.dll.fmi2EnterInitializationMode(self.instance) == OK
+        return self.dll.fmi2ExitInitializationMode(self.instance)
+
+    def initialize(self) -> None:
+        assert self.enter_and_exit_initialization() == OK
+
+    def set_named(self, **values: float) -> None:
+        for name, value in values.items():
+            assert self.set(self.vr[name], value) == OK, name
+
+    def logged(self, text: str) -> bool:
+        """Whether a message since the last call holds `text` (the messages are then forgotten)."""
+        found = any(text in m for m in self.messages)
+        self.messages.clear()
+        return found
 
     def close(self) -> None:
         self.fmu.freeInstance()
@@ -119,14 +144,14 @@ def test_invalid_parameters_refuse_initialisation(raw):
 
 
 def test_non_finite_state_ends_the_run_with_an_error(raw):
-    raw.set(raw.vr["T_cmd_1"], float("inf"))
-    raw.set(raw.vr["pulse_1_peak"], float("nan"))
-    raw.set(raw.vr["pulse_1_duration"], 0.01)
+    # finite inputs too large for the state (non-finite inputs are refused before integrating, below)
+    raw.set_named(pulse_1_peak=1e308, pulse_1_duration=0.01, pulse_1_shape=1.0)
     raw.initialize()
     assert raw.do_step(0.0, 1e-3) == ERROR
-    assert raw.do_step(1e-3, 1e-3) == ERROR  # stays in the error state
-    if raw.version == 3:
-        assert any("non-finite" in m for m in raw.messages)
+    assert raw.logged("became non-finite")
+    assert raw.set(raw.vr["pulse_1_peak"], 1.0) == ERROR  # stays in the error state
+    assert raw.do_step(1e-3, 1e-3) == ERROR
+    assert raw.logged("not allowed in error")
 
 
 def test_fmu_state_round_trip(raw):
@@ -156,3 +181,135 @@ def test_fmu_state_round_trip(raw):
     assert deserialize(raw.instance, blob, ctypes.c_size_t(size.value - 1), ctypes.byref(restored)) == ERROR
     for handle in (state, restored):
         assert getattr(raw.dll, f"{prefix}Free{suffix}")(raw.instance, ctypes.byref(handle)) == OK
+
+
+# --- the layer refuses what it cannot do (issue 10) ---------------------------------------------------------------
+
+@pytest.mark.parametrize("substep", [1e-300, 1e-12, 9.9e-8, 0.0, -1e-4])
+def test_substep_below_the_bound_refuses_initialisation(raw, substep):
+    raw.set_named(substep=substep)
+    assert raw.enter_and_exit_initialization() == ERROR
+    assert raw.logged(f"invalid parameters: substep = {substep:g} s is below the smallest substep, 1e-07 s")
+
+
+def test_smallest_substep_is_accepted(raw):
+    raw.set_named(substep=1e-7)
+    raw.initialize()
+    assert raw.do_step(0.0, 1e-3) == OK  # 10 000 substeps
+
+
+@pytest.mark.parametrize("name, value", [("substep", math.nan), ("substep", math.inf), ("EI", math.inf),
+                                         ("T_max", math.inf), ("g_z", math.nan), ("theta_x_start", -math.inf),
+                                         ("friction_mu", math.nan)])
+def test_non_finite_parameter_refuses_initialisation(raw, name, value):
+    raw.set_named(**{name: value})
+    assert raw.enter_and_exit_initialization() == ERROR
+    assert raw.logged(f"invalid parameters: {name} = {value:g} is not finite")
+
+
+def test_step_needing_more_than_100000_substeps_is_an_error(raw):
+    raw.initialize()
+    assert raw.do_step(0.0, 10.001) == ERROR  # 100 010 substeps of the default 1e-4 s
+    assert raw.logged("a step of 10.001 s needs 100010 substeps of substep = 0.0001 s, more than the 100000 allowed")
+    for huge in (1e3, 1e300):
+        assert raw.do_step(0.0, huge) == ERROR
+        assert raw.logged("more than the 100000 allowed")
+    assert raw.get(raw.vr["time"]) == (OK, 0.0)  # nothing happened
+    assert raw.do_step(0.0, 1e-3) == OK
+
+
+def test_step_of_exactly_100000_substeps_is_taken(raw):
+    raw.set_named(substep=1e-5)
+    raw.initialize()
+    assert raw.do_step(0.0, 1.0) == OK
+    assert raw.get(raw.vr["time"]) == (OK, 1.0)
+
+
+def test_substep_count_is_bounded_for_the_smallest_substep(raw):
+    """substep 1e-12 simulated 0.008 s in 120 s; at the smallest substep a step is still bounded."""
+    raw.set_named(substep=1e-7)
+    raw.initialize()
+    assert raw.do_step(0.0, 0.5) == ERROR  # 5e6 substeps
+    assert raw.logged("needs 5e+06 substeps")
+
+
+@pytest.mark.parametrize("name, value", [("u_cmd_1", math.nan), ("T_cmd_2", -math.inf), ("pulse_1_peak", math.inf),
+                                         ("obstacle_1_d", math.nan), ("sphere_1_radius", math.inf),
+                                         ("pulse_1_shape", math.nan)])
+def test_non_finite_input_makes_the_step_an_error(raw, name, value):
+    raw.set_named(pulse_1_duration=0.01)
+    raw.initialize()
+    assert raw.do_step(0.0, 1e-3) == OK
+    before = raw.get(raw.vr["theta_x"])
+    raw.set_named(**{name: value})
+    assert raw.do_step(1e-3, 1e-3) == ERROR
+    assert raw.logged(f"DoStep: input {name} = {value:g} is not finite")
+    assert raw.get(raw.vr["theta_x"]) == before and raw.get(raw.vr["time"]) == (OK, 1e-3)
+    raw.set_named(**{name: raw.start[name]})  # a finite value again: the run goes on
+    assert raw.do_step(1e-3, 1e-3) == OK
+
+
+@pytest.mark.parametrize("shape", [2.0, 0.5, -1.0])
+def test_pulse_shape_other_than_0_or_1_is_an_error_while_the_pulse_is_active(raw, shape):
+    raw.set_named(pulse_1_shape=shape)  # no pulse (duration 0): the shape is not used, and not checked
+    raw.initialize()
+    assert raw.do_step(0.0, 1e-3) == OK
+    raw.set_named(pulse_1_onset=0.5, pulse_1_duration=0.01, pulse_1_peak=1.0)
+    assert raw.do_step(1e-3, 1e-3) == ERROR
+    assert raw.logged(f"DoStep: input pulse_1_shape = {shape:g} must be 0 (half-sine) or 1 (rectangle) while "
+                      "pulse_1_duration > 0")
+    for valid in (0.0, 1.0):
+        raw.set_named(pulse_1_shape=valid)
+        assert raw.do_step(1e-3 + valid * 1e-3, 1e-3) == OK
+
+
+def test_pulse_shape_is_checked_for_any_model(probe_fmu_dir, monkeypatch):
+    """The layer finds pulse_<j>_shape by its interface name: the Probe (no code of its own for it) refuses too."""
+    monkeypatch.setenv("HARNESS_FMU_PATH", str(probe_fmu_dir))
+    for version in (3, 2):
+        fmu = RawFmu(find_fmu("Probe", version), version)
+        try:
+            fmu.set_named(pulse_1_duration=0.01, pulse_1_shape=3.0)
+            fmu.initialize()
+            assert fmu.do_step(0.0, 1e-3) == ERROR
+            assert fmu.logged("pulse_1_shape = 3 must be 0 (half-sine) or 1 (rectangle)")
+        finally:
+            fmu.close()
+
+
+def test_non_finite_step_arguments_are_errors(raw):
+    raw.initialize()
+    assert raw.do_step(0.0, math.inf) == ERROR
+    assert raw.logged("step size inf must be positive and finite")
+    assert raw.do_step(math.nan, 1e-3) == ERROR
+    assert raw.logged("differs from the FMU's time")
+    assert raw.do_step(0.0, 1e-3) == OK
+
+
+def test_refused_steps_change_nothing(tendril_fmu, tendril_fmu2):
+    """A run interleaved with refused steps (too many substeps, a NaN input, a bad shape) is bit-identical to the
+    same run without them."""
+    for path, version in ((tendril_fmu, 3), (tendril_fmu2, 2)):
+        runs = []
+        for with_refusals in (False, True):
+            fmu = RawFmu(path, version)
+            try:
+                fmu.set_named(theta_x_start=0.3, pulse_1_onset=0.0105, pulse_1_duration=0.02, pulse_1_peak=0.5,
+                              pulse_1_dir_y=1.0, obstacle_1_nx=-1.0, obstacle_1_d=-0.25)
+                fmu.initialize()
+                names = ("theta_x", "theta_y", "dtheta_x", "site_1_impulse_y", "F_contact_x", "T_1")
+                rows = []
+                for n in range(60):
+                    if with_refusals and n % 7 == 3:
+                        assert fmu.do_step(n * 1e-3, 11.0) == ERROR
+                        fmu.set_named(u_cmd_1=math.nan)
+                        assert fmu.do_step(n * 1e-3, 1e-3) == ERROR
+                        fmu.set_named(u_cmd_1=0.0, pulse_1_shape=7.0)
+                        assert fmu.do_step(n * 1e-3, 1e-3) == ERROR
+                        fmu.set_named(pulse_1_shape=0.0)
+                    assert fmu.do_step(n * 1e-3, 1e-3) == OK
+                    rows.append([fmu.get(fmu.vr[name])[1] for name in names])
+                runs.append(rows)
+            finally:
+                fmu.close()
+        assert runs[0] == runs[1]

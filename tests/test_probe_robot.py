@@ -142,3 +142,27 @@ def test_a_robot_whose_bus_is_can_fd_is_timed_with_the_bit_rate_switch(probe_fmu
     data_bits = sum(fd_frame_bits(0x200, bytes(m.data)).data for m in logs[2_000_000])
     expected = data_bits * (1 / 2e6 - 1 / 5e6) / PLAN["plan"]["duration"]
     assert loads[2_000_000] - loads[5_000_000] == pytest.approx(expected, rel=1e-9)
+
+
+@pytest.mark.parametrize("spec,fd,data_bitrate", [
+    ("hub", True, 5_000_000), ("hub:127.0.0.1:5000/diag", True, 5_000_000), ("hub?fd=1&data_bitrate=2000000", True,
+                                                                              2_000_000),
+    ("socketcan:can0?bitrate=1000000", True, 5_000_000)])
+def test_an_fd_robot_joins_an_external_bus_as_fd(spec, fd, data_bitrate):
+    from buscontract.busspec import parse_bus_spec
+    from harness.robot import BusSettings
+    from harness.runner import external_bus_spec
+
+    parsed = parse_bus_spec(external_bus_spec(spec, BusSettings(1_000_000, 5_000_000)))
+    assert parsed.fd is fd and parsed.data_bitrate == data_bitrate
+    assert external_bus_spec(spec, BusSettings()) == spec          # a classic robot's spec is left alone
+
+
+def test_a_description_whose_sites_do_not_match_the_fmu_is_refused(probe_fmu_dir, monkeypatch, tmp_path):
+    monkeypatch.setenv("HARNESS_FMU_PATH", str(probe_fmu_dir))
+    monkeypatch.setenv("HARNESS_ROBOT_PATH", str(tmp_path))
+    text = (PROBE / "robots" / "probe.toml").read_text().replace('sites = ["mass"]', 'sites = ["mass", "handle"]')
+    text = text.replace('"../', f'"{PROBE}/')
+    (tmp_path / "probe.toml").write_text(text)
+    with pytest.raises(PlanError, match=r"sites names 2 contact site\(s\), the Probe.fmu FMU has 1"):
+        load_plan_data(PLAN, "two-sites.toml")

@@ -24,12 +24,17 @@ def test_plans_are_items_with_verdicts(pytester):
                .replace("threshold = 5e-5", "threshold = 1.0"))   # a DUT that never fires
     write_plan(pytester, "slow", STATIC.replace('name = "tendril-static-taps-reference"', 'name = "slow-one"')
                .replace('tags = ["regression", "reference"]', 'tags = ["slow"]'))
+    # a run that ends in error (a bad plan no longer gets that far: the loader refuses it): a DUT that crashes
+    pytester.makepyfile(crashing_dut="class Node:\n    def __init__(self, bus, diag, preset, config):\n        pass\n"
+                                     "    def step(self, now_ns):\n        raise RuntimeError('the DUT crashed')\n")
+    pytester.syspathinsert()
     write_plan(pytester, "broken", STATIC.replace('name = "tendril-static-taps-reference"', 'name = "broken"')
-               .replace("params = { B = 0.06 }", "params = { B = 0.06, m_tip = -1.0 }"))  # the FMU refuses it
+               .replace('node = "harness.reference:ThresholdNode"', 'node = "crashing_dut:Node"')
+               .replace("config = {", "# config = {"))
     result = pytester.runpytest("test_plans", "-p", "no:cacheprovider", "-rA")
     result.assert_outcomes(passed=1, failed=1, skipped=1, errors=1)
     result.stdout.re_match_lines([r".*lvn_raw.recall = 0 .*REQ-RIG-01.*"])
-    result.stdout.re_match_lines([r".*the run ended in error: .*m_tip must be positive.*"])
+    result.stdout.re_match_lines([r".*the run ended in error: .*RuntimeError: the DUT crashed.*"])
     selected = pytester.runpytest("test_plans", "-p", "no:cacheprovider", "-m", "not reference")
     selected.assert_outcomes(skipped=1, deselected=3)
     with_slow = pytester.runpytest("test_plans/slow.toml", "-p", "no:cacheprovider", "--run-slow")

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from buscontract.events import DetectorTraits, detector_traits
 from harness.scoring import Detection, Episode, episodes_from_mask, score_detector
 
 W = 0.1
@@ -63,10 +64,21 @@ def test_episode_merging(mask, expected):
     assert episodes_from_mask(times, [bool(m) for m in mask], step) == expected
 
 
+DIM_TRAITS = DetectorTraits(force=frozenset({"dim"}), direction=frozenset({"dim"}), projected=frozenset({"dim"}))
+
+
+def test_the_contract_says_which_detectors_estimate_force_and_direction():
+    traits = detector_traits("tendril")
+    assert traits.force == {"dim", "torque"} and traits.direction == {"dim"} and traits.projected == {"dim"}
+    episode = Episode(1.0, 1.02, impulse=(0.006, 0.0, 0.0))
+    score, _ = score_detector("lw", [episode], [Detection(1.005, "lw", 0.3, (1.0, 0.0, 0.0))], 5.0, W, traits)
+    assert "lw.force_error" not in score.metrics() and "lw.direction_error" not in score.metrics()
+
+
 def test_force_and_direction_error_for_force_detectors():
     episode = Episode(1.0, 1.02, impulse=(0.006, 0.0, 0.0), unobservable=(0.0, 0.0, 1.0))
     detection = Detection(1.005, "dim", magnitude=0.25, direction=(0.0, 1.0, 0.5))
-    score, _ = score_detector("dim", [episode], [detection], 5.0, W)
+    score, _ = score_detector("dim", [episode], [detection], 5.0, W, DIM_TRAITS)
     assert score.force_errors == pytest.approx([abs(0.25 - 0.3)])
     # projected onto the plane normal to n_c = z: (0, 1, 0) against (1, 0, 0): 90 degrees
     assert score.direction_errors == pytest.approx([math.pi / 2])

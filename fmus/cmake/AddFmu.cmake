@@ -28,6 +28,13 @@ set(CMAKE_C_STANDARD_REQUIRED ON)
 # Bit-identical results within one build: no contraction into FMAs, no fast-math.
 set(FMU_COMPILE_OPTIONS -Wall -Wextra -Werror -ffp-contract=off -fno-fast-math)
 
+# Extra flags for compiling *and* linking the FMU libraries and the description tool, e.g.
+# "-fsanitize=undefined,address" (tests/test_fmu_sanitizers.py). Empty by default; when the cache variable is not
+# given (-DFMU_EXTRA_C_FLAGS=...), the environment variable of the same name at the first configure is used.
+set(FMU_EXTRA_C_FLAGS "$ENV{FMU_EXTRA_C_FLAGS}" CACHE STRING
+    "extra flags for compiling and linking the FMUs (e.g. -fsanitize=undefined,address); empty by default")
+separate_arguments(FMU_EXTRA_FLAG_LIST UNIX_COMMAND "${FMU_EXTRA_C_FLAGS}")
+
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   set(FMI3_PLATFORM "x86_64-linux")
   set(FMI2_PLATFORM "linux64")
@@ -68,7 +75,8 @@ function(add_fmu folder)
   add_executable(${id}_gen_description ${FMU_FRAMEWORK_DIR}/common/gen_description.c
                                        ${FMU_FRAMEWORK_DIR}/common/variables.c)
   target_include_directories(${id}_gen_description PRIVATE ${includes})
-  target_compile_options(${id}_gen_description PRIVATE ${FMU_COMPILE_OPTIONS})
+  target_compile_options(${id}_gen_description PRIVATE ${FMU_COMPILE_OPTIONS} ${FMU_EXTRA_FLAG_LIST})
+  target_link_options(${id}_gen_description PRIVATE ${FMU_EXTRA_FLAG_LIST})
 
   set(fmu_files "")
   foreach(version 2 3)
@@ -79,7 +87,8 @@ function(add_fmu folder)
 
     add_library(${target} SHARED ${all_sources})
     target_include_directories(${target} PRIVATE ${includes})
-    target_compile_options(${target} PRIVATE ${FMU_COMPILE_OPTIONS})
+    target_compile_options(${target} PRIVATE ${FMU_COMPILE_OPTIONS} ${FMU_EXTRA_FLAG_LIST})
+    target_link_options(${target} PRIVATE ${FMU_EXTRA_FLAG_LIST})
     target_link_libraries(${target} PRIVATE m)
     set_target_properties(${target} PROPERTIES OUTPUT_NAME ${id} PREFIX ""
                           LIBRARY_OUTPUT_DIRECTORY ${stage}/binaries/${platform})

@@ -1,6 +1,7 @@
 /* Instance lifecycle, the FMI state machine, variable access rules, snapshots and logging (FMI-version independent). */
 #include "fmu_layer.h"
 
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -34,6 +35,32 @@ static void load_start_values(InstanceState *state) {
     state->mode = MODE_INSTANTIATED;
 }
 
+/* The value reference of the variable called `name`, or 0 (time) if there is none. */
+static unsigned find_variable(const char *name) {
+    for (unsigned vr = 1; vr < N_VARIABLES; vr++) {
+        if (strcmp(model_variables[vr].name, name) == 0) return vr;
+    }
+    return 0;
+}
+
+/* The pulse_<j>_shape inputs of the rig-facing interface (rig_interface.h's PULSE_VARIABLES), by name, so every
+ * model listing a pulse has its shape checked without code of its own. */
+static void find_pulses(Instance *instance) {
+    instance->n_pulses = 0;
+    for (unsigned vr = 1; vr < N_VARIABLES && instance->n_pulses < MAX_PULSES; vr++) {
+        const VariableInfo *info = &model_variables[vr];
+        const char *name = info->name;
+        if (info->causality != CAUSALITY_INPUT || strncmp(name, "pulse_", 6) != 0) continue;
+        size_t digits = strspn(name + 6, "0123456789");
+        if (digits == 0 || digits > 8 || strcmp(name + 6 + digits, "_shape") != 0) continue;
+        char duration[32];
+        snprintf(duration, sizeof duration, "pulse_%.*s_duration", (int)digits, name + 6);
+        instance->pulse_shape_vr[instance->n_pulses] = vr;
+        instance->pulse_duration_vr[instance->n_pulses] = find_variable(duration);
+        instance->n_pulses++;
+    }
+}
+
 Instance *instance_create(const char *name, LogSink *log_sink, void *log_env, int logging_on) {
     Instance *instance = calloc(1, sizeof *instance);
     if (!instance) return NULL;
@@ -47,6 +74,7 @@ Instance *instance_create(const char *name, LogSink *log_sink, void *log_env, in
     instance->log_sink = log_sink;
     instance->log_env = log_env;
     instance->logging_on = logging_on;
+    find_pulses(instance);
     load_start_values(&instance->state);
     instance->outputs_stale = 1;
     return instance;
@@ -90,11 +118,48 @@ static Status fail(Instance *instance, const char *reason_format, const char *de
     return STATUS_ERROR;
 }
 
-/* Derive model data and the initial state; outputs follow. */
+int instance_parameters_invalid(const InstanceState *state, char *why, size_t why_size) {
+    for (unsigned vr = 1; vr < N_VARIABLES; vr++) {
+        if (model_variables[vr].causality != CAUSALITY_PARAMETER || isfinite(state->values[vr])) continue;
+        snprintf(why, why_size, "%s = %g is not finite", model_variables[vr].name, state->values[vr]);
+        return 1;
+    }
+    double substep = state->values[LAYER_VR_SUBSTEP];
+    if (!(substep >= SUBSTEP_MIN)) {
+        snprintf(why, why_size, "substep = %g s is below the smallest substep, %g s", substep, SUBSTEP_MIN);
+        return 1;
+    }
+    return 0;
+}
+
+int instance_inputs_invalid(const Instance *instance, char *why, size_t why_size) {
+    const double *values = instance->state.values;
+    for (unsigned vr = 1; vr < N_VARIABLES; vr++) {
+        const VariableInfo *info = &model_variables[vr];
+        int settable = info->causality == CAUSALITY_INPUT ||
+                       (info->causality == CAUSALITY_PARAMETER && info->variability == VARIABILITY_TUNABLE);
+        if (!settable || isfinite(values[vr])) continue;
+        snprintf(why, why_size, "%s %s = %g is not finite",
+                 info->causality == CAUSALITY_INPUT ? "input" : "tunable parameter", info->name, values[vr]);
+        return 1;
+    }
+    for (int j = 0; j < instance->n_pulses; j++) {
+        unsigned shape = instance->pulse_shape_vr[j], duration = instance->pulse_duration_vr[j];
+        if (values[shape] == 0.0 || values[shape] == 1.0 || (duration && !(values[duration] > 0.0))) continue;
+        snprintf(why, why_size, "input %s = %g must be 0 (half-sine) or 1 (rectangle)%s%s%s",
+                 model_variables[shape].name, values[shape], duration ? " while " : "",
+                 duration ? model_variables[duration].name : "", duration ? " > 0" : "");
+        return 1;
+    }
+    return 0;
+}
+
+/* Derive model data and the initial state; outputs follow. The layer's parameter rules come before the model's. */
 static Status prepare(Instance *instance) {
     InstanceState *state = &instance->state;
     char why[256] = "";
-    if (model_prepare(&state->data, state->values, why, sizeof why) != 0) {
+    if (instance_parameters_invalid(state, why, sizeof why) ||
+        model_prepare(&state->data, state->values, why, sizeof why) != 0) {
         return fail(instance, "invalid parameters: %s", why);
     }
     model_start_state(&state->data, state->values, state->x);

@@ -19,6 +19,15 @@ typedef enum {
 
 #define MODES_ANY (MODE_INSTANTIATED | MODE_INITIALIZATION | MODE_STEP | MODE_TERMINATED | MODE_ERROR)
 
+/* The step loop's bounds: a `substep` below SUBSTEP_MIN refuses initialisation, and a doStep that would need more
+ * than MAX_SUBSTEPS_PER_STEP substeps is an Error (the count is computed and compared in double, so nothing
+ * overflows). */
+#define SUBSTEP_MIN 1e-7
+#define MAX_SUBSTEPS_PER_STEP 100000
+
+/* At most this many pulse_<j>_shape inputs are checked (rig_interface.h's RIG_REPEAT goes to 16). */
+#define MAX_PULSES 16
+
 typedef void LogSink(void *env, const char *instance_name, Status status, const char *category, const char *message);
 
 typedef struct {
@@ -38,6 +47,9 @@ typedef struct {
     int outputs_stale;                /* initialisation mode: outputs follow the parameters on the next get */
     double stage[4][N_STATES];        /* RK4 stage derivatives */
     double trial[N_STATES];           /* RK4 intermediate state */
+    int n_pulses;                     /* the model's pulse_<j>_shape inputs (rig_interface.h), found by name */
+    unsigned pulse_shape_vr[MAX_PULSES];
+    unsigned pulse_duration_vr[MAX_PULSES];  /* its pulse_<j>_duration, or 0 if the model has none */
 } Instance;
 
 Instance *instance_create(const char *name, LogSink *log_sink, void *log_env, int logging_on);
@@ -57,6 +69,14 @@ Status instance_reset(Instance *instance);
 
 Status instance_set_float64(Instance *instance, const unsigned *vrs, size_t n, const double *values);
 Status instance_get_float64(Instance *instance, const unsigned *vrs, size_t n, double *values);
+
+/* Why the parameters cannot be used — a non-finite value, `substep` below SUBSTEP_MIN — written into `why`; 0 if
+ * they can (the layer's rules, checked before model_prepare's). */
+int instance_parameters_invalid(const InstanceState *state, char *why, size_t why_size);
+
+/* Why the inputs (and tunable parameters) cannot be integrated — a non-finite value, a pulse_<j>_shape other than
+ * 0 or 1 while pulse_<j>_duration > 0 — written into `why`; 0 if they can. */
+int instance_inputs_invalid(const Instance *instance, char *why, size_t why_size);
 
 Status instance_do_step(Instance *instance, double current_time, double step_size);
 

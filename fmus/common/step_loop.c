@@ -1,5 +1,7 @@
-/* The co-simulation step: a communication step is cut into equal fixed RK4 substeps (at most `substep` long),
- * further split at the model's input discontinuities; a non-finite state ends the run with an error. */
+/* The co-simulation step: a communication step is cut into equal fixed RK4 substeps (at most `substep` long, at
+ * most MAX_SUBSTEPS_PER_STEP of them), further split at the model's input discontinuities; a step the layer cannot
+ * take (bad arguments, non-finite parameters or inputs, too many substeps) is refused before anything changes, and
+ * a non-finite state ends the run with an error. */
 #include "fmu_layer.h"
 
 #include <math.h>
@@ -43,32 +45,39 @@ static void integrate_substep(Instance *instance, double t0, double t1) {
     }
 }
 
-static Status check_step_arguments(Instance *instance, double current_time, double step_size) {
-    if (!(step_size > 0.0) || !isfinite(step_size)) {
-        instance_log(instance, STATUS_ERROR, "logStatusError", "DoStep: step size %g must be positive", step_size);
-        return STATUS_ERROR;
-    }
+#define REFUSE_STEP(instance, ...) \
+    (instance_log((instance), STATUS_ERROR, "logStatusError", "DoStep: " __VA_ARGS__), 0L)
+
+/* The number of substeps of the step, or 0 (logged) if the step cannot be taken: bad arguments, parameters or
+ * inputs, or more than MAX_SUBSTEPS_PER_STEP substeps. A refused step changes nothing. */
+static long plan_step(Instance *instance, double current_time, double step_size) {
+    if (!(step_size > 0.0) || !isfinite(step_size))
+        return REFUSE_STEP(instance, "step size %g must be positive and finite", step_size);
     double time = instance->state.time;
-    if (fabs(current_time - time) > 1e-9 * (1.0 + fabs(time))) {
-        instance_log(instance, STATUS_ERROR, "logStatusError",
-                     "DoStep: communication point %.17g differs from the FMU's time %.17g", current_time, time);
-        return STATUS_ERROR;
-    }
+    if (!(fabs(current_time - time) <= 1e-9 * (1.0 + fabs(time))))
+        return REFUSE_STEP(instance, "communication point %.17g differs from the FMU's time %.17g", current_time,
+                           time);
+    if (!isfinite(current_time + step_size))
+        return REFUSE_STEP(instance, "a step of %g s from %.17g ends at a non-finite time", step_size, current_time);
+    /* Checked at initialisation, and again here: a state set by SetFMUState is a byte copy. */
+    char why[256];
+    if (instance_parameters_invalid(&instance->state, why, sizeof why) ||
+        instance_inputs_invalid(instance, why, sizeof why))
+        return REFUSE_STEP(instance, "%s", why);
+    /* In double and compared before converting: a tiny substep or a huge step cannot overflow the count. */
     double substep = instance->state.values[LAYER_VR_SUBSTEP];
-    if (!(substep > 0.0)) {
-        instance_log(instance, STATUS_ERROR, "logStatusError", "DoStep: parameter substep %g must be positive", substep);
-        return STATUS_ERROR;
-    }
-    return STATUS_OK;
+    double count = ceil(step_size / substep * (1.0 - 1e-12));
+    if (!(count <= MAX_SUBSTEPS_PER_STEP))
+        return REFUSE_STEP(instance, "a step of %g s needs %.6g substeps of substep = %g s, more than the %d allowed",
+                           step_size, count, substep, MAX_SUBSTEPS_PER_STEP);
+    return count < 1.0 ? 1 : (long)count;
 }
 
 Status instance_do_step(Instance *instance, double current_time, double step_size) {
     if (instance_refuses(instance, "DoStep", MODE_STEP)) return STATUS_ERROR;
-    if (check_step_arguments(instance, current_time, step_size) != STATUS_OK) return STATUS_ERROR;
+    long n_substeps = plan_step(instance, current_time, step_size);
+    if (n_substeps == 0) return STATUS_ERROR;
     InstanceState *state = &instance->state;
-    double substep = state->values[LAYER_VR_SUBSTEP];
-    long n_substeps = (long)ceil(step_size / substep * (1.0 - 1e-12));
-    if (n_substeps < 1) n_substeps = 1;
 
     model_begin_step(&state->data, state->values, current_time, state->x);
     for (long i = 0; i < n_substeps; i++) {

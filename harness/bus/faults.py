@@ -1,5 +1,6 @@
 """Bus faults declared as data (`message = …` or `node = …`, kind, parameters, start, end), one registered class per
-kind, each seeded by its own name and counting what it did. Sender-side kinds act before arbitration (drop, delay,
+kind, each seeded by its own name, checking its own parameters and targets (`check_parameters`, `targets`, also
+at plan load) and counting what it did. Sender-side kinds act before arbitration (drop, delay,
 reorder, corrupt, frozen, silence); `bit_errors` acts on the wire and drives fault confinement; `babbling` adds a
 flooding node."""
 from __future__ import annotations
@@ -13,9 +14,11 @@ import can
 import numpy as np
 
 from harness.bus.vtime import NS_PER_S
+from harness.parameters import ParameterError, check_names, not_negative, probability, whole
 from harness.registry import registrar
 
 BUS_FAULT_KINDS: dict[str, type["BusFault"]] = {}
+MAX_DELAY_S = 3600.0                  # the longest a delay fault holds a frame back (the longest run)
 
 
 class BusFaultError(ValueError):
@@ -49,6 +52,8 @@ class BusFault:
 
     kind: ClassVar[str] = ""
     parameters: ClassVar[dict[str, float]] = {}   # name -> default
+    targets: ClassVar[tuple[str, ...]] = ("message", "node")   # what a fault of this kind may name
+    adds_node: ClassVar[bool] = False             # its node is a new one on the bus, not one of the rig's
 
     def __init__(self, name: str, target: Target, start_ns: int, end_ns: int | None, rng: random.Random,
                  **params: float):
@@ -61,18 +66,28 @@ class BusFault:
         self.start_ns = start_ns
         self.end_ns = end_ns
         self.rng = rng
-        self.params = {**self.parameters, **params}
+        try:
+            self.params = self.check_parameters(params)
+        except ParameterError as error:
+            raise BusFaultError(f"bus fault {name}: {error}") from None
         self.counts: dict[str, int] = {"matched": 0}
-        self.validate()
+        self.setup()
 
-    def validate(self) -> None:
-        """Check parameter values; raise BusFaultError naming the parameter."""
+    @classmethod
+    def check_parameters(cls, given: Mapping[str, float]) -> dict[str, float]:
+        """The kind's parameters, defaults filled in, if every one is known, finite and in its range; else a
+        ParameterError naming it (the plan loader reports it under the fault's key)."""
+        check_names(cls.kind, cls.parameters, given)
+        params = {**cls.parameters, **given}
+        cls.check(params)
+        return params
 
-    def _probability(self, key: str) -> float:
-        value = self.params[key]
-        if not 0.0 <= value <= 1.0:
-            raise BusFaultError(f"bus fault {self.name}: {key} = {value} must lie in [0, 1]")
-        return value
+    @classmethod
+    def check(cls, params: Mapping[str, float]) -> None:
+        """The ranges of the kind's parameters (they are known and finite here)."""
+
+    def setup(self) -> None:
+        """The fault's state and checks of its target, once its parameters are checked."""
 
     def active(self, now_ns: int) -> bool:
         return now_ns >= self.start_ns and (self.end_ns is None or now_ns < self.end_ns)
@@ -107,10 +122,12 @@ class Drop(SenderFault):
 
     parameters = {"probability": 1.0, "burst": 1.0}
 
-    def validate(self) -> None:
-        self._probability("probability")
-        if self.params["burst"] < 1 or self.params["burst"] != int(self.params["burst"]):
-            raise BusFaultError(f"bus fault {self.name}: burst = {self.params['burst']} must be a whole number ≥ 1")
+    @classmethod
+    def check(cls, params):
+        probability(params, "probability")
+        whole(params, "burst", 1, 2**31)
+
+    def setup(self) -> None:
         self._remaining = 0
 
     def act(self, message, now_ns):
@@ -129,10 +146,10 @@ class Delay(SenderFault):
 
     parameters = {"delay": 0.0, "jitter": 0.0}
 
-    def validate(self) -> None:
+    @classmethod
+    def check(cls, params):
         for key in ("delay", "jitter"):
-            if self.params[key] < 0:
-                raise BusFaultError(f"bus fault {self.name}: {key} = {self.params[key]} must not be negative")
+            not_negative(params, key, MAX_DELAY_S)
 
     def act(self, message, now_ns):
         extra = self.params["delay"] + self.params["jitter"] * self.rng.random()
@@ -146,8 +163,11 @@ class Reorder(SenderFault):
 
     parameters = {"probability": 1.0}
 
-    def validate(self) -> None:
-        self._probability("probability")
+    @classmethod
+    def check(cls, params):
+        probability(params, "probability")
+
+    def setup(self) -> None:
         self._held: can.Message | None = None
 
     def act(self, message, now_ns):
@@ -168,10 +188,10 @@ class Corrupt(SenderFault):
 
     parameters = {"probability": 1.0, "bits": 1.0}
 
-    def validate(self) -> None:
-        self._probability("probability")
-        if self.params["bits"] < 1:
-            raise BusFaultError(f"bus fault {self.name}: bits = {self.params['bits']} must be at least 1")
+    @classmethod
+    def check(cls, params):
+        probability(params, "probability")
+        whole(params, "bits", 1, 8 * 64)          # at most every bit of the longest (CAN FD) payload
 
     def act(self, message, now_ns):
         if not message.data or self.rng.random() >= self.params["probability"]:
@@ -189,7 +209,7 @@ class Frozen(SenderFault):
 
     parameters: ClassVar[dict[str, float]] = {}
 
-    def validate(self) -> None:
+    def setup(self) -> None:
         self._payloads: dict[int, bytes] = {}
 
     def act(self, message, now_ns):
@@ -216,8 +236,9 @@ class BitErrors(BusFault):
 
     parameters = {"rate": 1.0}
 
-    def validate(self) -> None:
-        self._probability("rate")
+    @classmethod
+    def check(cls, params):
+        probability(params, "rate")
 
     def bit_error_position(self, node: str, message: can.Message, bits: int, now_ns: int) -> int | None:
         if not self.active(now_ns) or not self.target.matches(node, message):
@@ -234,15 +255,24 @@ class BitErrors(BusFault):
 
 @register_bus_fault("babbling")
 class Babbling(BusFault):
-    """A node that floods frame `id` (default 0x001, high priority) back to back while the window is open."""
+    """A node that floods frame `id` (default 0x001, high priority; an 11-bit id, or 29-bit with `extended` = 1)
+    with `length` data bytes (a classic frame: 0-8) back to back while the window is open."""
 
-    parameters = {"id": 1.0, "length": 8.0}
+    parameters = {"id": 1.0, "length": 8.0, "extended": 0.0}
+    targets = ("node",)
+    adds_node = True
 
-    def validate(self) -> None:
+    @classmethod
+    def check(cls, params):
+        extended = whole(params, "extended", 0, 1)
+        whole(params, "id", 0, 0x1FFFFFFF if extended else 0x7FF)
+        whole(params, "length", 0, 8)
+
+    def setup(self) -> None:
         if self.target.node is None:
             raise BusFaultError(f"bus fault {self.name}: babbling needs node = \"<name of the babbling node>\"")
         self.node = self.target.node
-        self._message = can.Message(arbitration_id=int(self.params["id"]), is_extended_id=False,
+        self._message = can.Message(arbitration_id=int(self.params["id"]), is_extended_id=bool(self.params["extended"]),
                                     data=bytes(int(self.params["length"])), check=False)
 
     def next_time(self, t_ns: int) -> int | None:

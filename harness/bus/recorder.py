@@ -1,5 +1,5 @@
 """Recording every frame with its virtual timestamp (BLF by default; ASC and candump `.log` on request) and replaying
-a log onto a bus at its original timing."""
+a log onto a bus at its original timing. A signal never cuts a write: each is held whole (harness.interrupts)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,6 +8,7 @@ from typing import Iterator
 import can
 
 from harness.bus.vtime import virtual_ns_of
+from harness.interrupts import INTERRUPTS
 
 FORMATS = {".blf": "BLF", ".asc": "ASC", ".log": "candump"}
 
@@ -26,12 +27,24 @@ class Recorder(can.Listener):
             raise RecordingError(f"{self.path}: log format must be one of {', '.join(FORMATS)} "
                                  f"(BLF, ASC, candump), not {self.path.suffix or 'no suffix'}")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._writer = can.Logger(str(self.path))
         self.frames = 0
+        INTERRUPTS.hold += 1            # the file header: a signal meanwhile waits for the first frame's write
+        try:
+            self._writer = can.Logger(str(self.path))
+        finally:
+            INTERRUPTS.hold -= 1
 
     def __call__(self, message: can.Message) -> None:
-        self._writer.on_message_received(message)
+        # held inline rather than by a context manager: this runs for every frame
+        interrupts = INTERRUPTS
+        interrupts.hold += 1
+        try:
+            self._writer.on_message_received(message)
+        finally:
+            interrupts.hold -= 1
         self.frames += 1
+        if interrupts.pending:
+            interrupts.deliver()
 
     on_message_received = __call__
 
@@ -40,8 +53,9 @@ class Recorder(can.Listener):
 
     def close(self) -> None:
         if self._writer is not None:
-            self._writer.stop()
-            self._writer = None
+            with INTERRUPTS.held():
+                self._writer.stop()
+                self._writer = None
 
     def __enter__(self) -> "Recorder":
         return self

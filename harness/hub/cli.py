@@ -99,7 +99,9 @@ def _fault_filter(args: argparse.Namespace):
         specs = tomllib.loads(path.read_text()).get("fault", [])
     except (OSError, tomllib.TOMLDecodeError) as error:
         raise ValueError(f"{path}: {error}") from None
-    ids = {m.name: m.frame_id for m in load_database(args.robot).messages}
+    from harness.robot import find_robot       # the description names the contract (packaged or a DBC path)
+
+    ids = {m.name: m.frame_id for m in load_database(find_robot(args.robot).contract).messages}
     built = build_bus_faults(specs, ids, None, args.seed)
     if built.wire or built.floods:
         raise ValueError(f"{path}: bit_errors and babbling act on the wire timing: use them on the lockstep bus")

@@ -7,8 +7,11 @@ the others. The SLCAN adapter is on the default channel (`DEFAULT_CHANNEL`, the 
 """
 from __future__ import annotations
 
+import ctypes
+import errno
 import functools
 import logging
+import os
 import selectors
 import socket
 import threading
@@ -35,7 +38,55 @@ FrameFilter = Callable[[can.Message], Sequence[can.Message]]
 
 HANDSHAKE_GRACE = 0.05          # s: frames are held this long after the "< ok >" that ends a socketcand handshake
 HISTORY = 1000                  # statistics kept of clients that left
+CHANNELS_KEPT = 1000            # per-channel broadcast counts kept (channels no client is on are forgotten first)
 SOCKET_SNDBUF = 256 << 10       # kernel send buffer per client (fixed, so what one client can hold stays bounded)
+LISTEN_BACKLOG = 512            # connections the kernel completes for the hub before it accepts them
+ACCEPT_BATCH = 64               # clients accepted per readiness of the listener (the others wait one loop round)
+REFUSE_BATCH = 256              # clients refused per round at the descriptor limit (the backlog drains quickly)
+ACCEPT_PAUSE = (0.1, 1.0)       # s: the listener rests this long at the descriptor limit, doubling while it lasts
+REFUSAL_LOG_INTERVAL = 1.0      # s: at most one "out of descriptors" warning this often
+#: What a client the hub cannot serve (no descriptor left for it) reads instead of "< hi >", before the close. Four
+#: tokens, so no client takes it for an error frame ("< error CLASS SECONDS.MICROS >").
+REFUSAL = b"< error hub out of file descriptors >"
+TRIM_AFTER = 16 << 20           # bytes of client buffers freed before the hub hands free heap back to the OS
+TRIM_DELAY = 0.1                # s: ... that long after (a wave of clients leaving is one trim)
+TRIM_INTERVAL = 1.0             # s: and at most once this often
+
+# accept() errors that concern one connection only (it was reset or refused before the hub took it): try the next
+_ONE_CONNECTION = frozenset(getattr(errno, name) for name in ("ECONNABORTED", "EPROTO", "EPERM", "ECONNRESET")
+                            if hasattr(errno, name))
+# accept() errors a descriptor freed for it (the reserve) cures
+_NO_DESCRIPTOR = frozenset((errno.EMFILE, errno.ENFILE))
+
+
+def _find_malloc_trim():
+    """glibc's malloc_trim (returns freed heap pages to the OS), or None elsewhere (musl, macOS)."""
+    try:
+        trim = ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError):
+        return None
+    trim.argtypes = [ctypes.c_size_t]
+    trim.restype = ctypes.c_int
+    return trim
+
+
+_malloc_trim = _find_malloc_trim()
+
+
+def _refuse(sock: socket.socket) -> None:
+    """Tell a client the hub cannot serve it, then close (what it sent is read first, so the close is no reset)."""
+    try:
+        sock.setblocking(False)
+        try:
+            sock.recv(4096)
+        except (BlockingIOError, InterruptedError):
+            pass
+        sock.send(REFUSAL)
+        sock.shutdown(socket.SHUT_WR)
+    except OSError:
+        pass
+    finally:
+        sock.close()
 
 
 class Hub:
@@ -89,6 +140,17 @@ class Hub:
         self._running = False
         self._closed = False
         self._listener_failed: set[int] = set()
+        self._reserve: int | None = None        # a descriptor kept spare, so a client can be refused at the limit
+        self._accepting = False                 # the listener is registered with the selector
+        self._accept_resume: float | None = None    # time.monotonic() at which a paused listener is polled again
+        self._accept_pause = ACCEPT_PAUSE[0]
+        self._refused_unlogged = 0              # refusals since the last warning
+        self._next_refusal_log = 0.0
+        self._freed = 0                         # bytes of client buffers released since the last trim
+        self._trim_at: float | None = None      # time.monotonic() of the next trim, once _freed reached TRIM_AFTER
+        self._last_trim = float("-inf")
+        self.refused = 0            # clients turned away with REFUSAL (out of descriptors)
+        self.trims = 0              # times freed heap was handed back to the OS
         self.received = 0           # frames from clients
         self.broadcast = 0          # frames broadcast (after the filter)
         self.filter_errors = 0
@@ -110,13 +172,14 @@ class Hub:
         try:
             server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             server.bind((self._address, self._requested_port))
-            server.listen(64)
+            server.listen(LISTEN_BACKLOG)
             server.setblocking(False)
             self._selector = selectors.DefaultSelector()
             self._wake_r, self._wake_w = socket.socketpair()
             self._wake_r.setblocking(False)
             self._wake_w.setblocking(False)
             self._selector.register(server, selectors.EVENT_READ, self._on_accept)
+            self._accepting = True
             self._selector.register(self._wake_r, selectors.EVENT_READ, self._on_wake)
             if self._want_slcan:
                 self._slcan = SlcanEndpoint(self._new_name("slcan"), self.max_buffer)
@@ -129,6 +192,7 @@ class Hub:
             raise
         self._server = server
         self.port = server.getsockname()[1]
+        self._take_reserve()
         self._opened = True
         log.info("hub: socketcand on %s%s", self.address, f", slcan on {self.slcan_path}" if self.slcan_path else "")
         return self
@@ -199,6 +263,7 @@ class Hub:
             "dropped": sum(c["dropped"] for c in clients.values()),
             "filter_errors": self.filter_errors,
             "listener_errors": self.listener_errors,
+            "refused": self.refused,
             "channels": channels,
             "clients": clients,
         }
@@ -213,14 +278,30 @@ class Hub:
         select = self._selector.select
         while not self._stopping:
             timeout = None
-            if self._holding:
-                timeout = max(0.0, min(ep.hold_until for ep in self._holding) - time.monotonic())
+            if self._holding or self._accept_resume is not None or self._trim_at is not None:
+                timeout = self._timeout()
             for key, mask in select(timeout):
                 key.data(key, mask)
+            key = None                  # the last key refers to its endpoint, which may just have left
             if self._holding:
                 self._release_holds()
             if self._dirty:
                 self._flush_dirty()
+            if self._accept_resume is not None and time.monotonic() >= self._accept_resume:
+                self._resume_accept()
+            if self._trim_at is not None and time.monotonic() >= self._trim_at:
+                self._trim()
+
+    def _timeout(self) -> float:
+        """Seconds until the next timed duty: a hold ending, the paused listener resuming, a due heap trim."""
+        due = []
+        if self._holding:
+            due.append(min(ep.hold_until for ep in self._holding))
+        if self._accept_resume is not None:
+            due.append(self._accept_resume)
+        if self._trim_at is not None:
+            due.append(self._trim_at)
+        return max(0.0, min(due) - time.monotonic())
 
     def _on_wake(self, key, mask) -> None:
         try:
@@ -230,26 +311,113 @@ class Hub:
             pass
 
     def _on_accept(self, key, mask) -> None:
-        for _ in range(64):
+        for _ in range(ACCEPT_BATCH):
             try:
                 sock, peer = self._server.accept()
             except (BlockingIOError, InterruptedError):
                 return
-            except OSError as exc:      # e.g. out of file descriptors: refuse for now, keep serving the others
-                log.warning("hub: cannot accept a client: %s", exc)
+            except OSError as exc:
+                if exc.errno in _ONE_CONNECTION:
+                    continue            # that client is gone already
+                self._exhausted(exc)    # out of descriptors (or memory): refuse, rest, keep serving the others
                 return
-            sock.setblocking(False)
+            self._accept_pause = ACCEPT_PAUSE[0]
+            self._serve(sock, peer)
+
+    def _serve(self, sock: socket.socket, peer) -> None:
+        sock.setblocking(False)
+        try:
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SOCKET_SNDBUF)
+        except OSError:
+            pass
+        ep = SocketcandEndpoint(sock, self._new_name("sc"), display(sock.family, peer[0], peer[1]),
+                                self.max_buffer, self.handshake_grace)
+        self._add(ep)
+        ep.greet()
+        self._dirty.add(ep)
+        log.info("hub: %s connected from %s", ep.name, ep.stats.peer)
+
+    # --- out of descriptors -----------------------------------------------------------------------------------------
+    # accept() fails while the clients wait in the backlog, and the listener stays readable: polling it again at
+    # once would spin. Instead the hub refuses what waits (the spare descriptor makes room for one client at a
+    # time: close it, accept, send REFUSAL, close, take it again), then stops polling the listener for a pause
+    # (0.1 s doubling to 1 s while the limit lasts, ended early when a client leaves), and warns at most once a
+    # second with the count.
+    def _exhausted(self, exc: OSError) -> None:
+        refused = self._refuse_backlog() if exc.errno in _NO_DESCRIPTOR else 0
+        self._refused_unlogged += refused
+        self._pause_accept()
+        now = time.monotonic()
+        if now >= self._next_refusal_log:
+            self._next_refusal_log = now + REFUSAL_LOG_INTERVAL
+            if self._refused_unlogged:
+                what = f"{self._refused_unlogged} new client(s) refused since the last warning ({self.refused} in all)"
+            elif exc.errno in _NO_DESCRIPTOR:
+                what = "no spare descriptor to refuse new clients with: they wait"
+            else:
+                what = "new clients wait"
+            log.warning("hub: cannot accept clients (%s): %s; %d connected; not accepting for %.1f s",
+                        exc.strerror or exc, what, len(self._endpoints), self._accept_pause)
+            self._refused_unlogged = 0
+        self._accept_pause = min(self._accept_pause * 2, ACCEPT_PAUSE[1])
+
+    def _refuse_backlog(self) -> int:
+        """Refuse the clients waiting in the backlog, one at a time in the room the spare descriptor makes."""
+        refused = 0
+        for _ in range(REFUSE_BATCH):
+            if self._reserve is None and not self._take_reserve():
+                break                   # no room at all: they wait for the listener's next round
+            os.close(self._reserve)
+            self._reserve = None
             try:
-                sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-                sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SOCKET_SNDBUF)
+                try:
+                    sock, _peer = self._server.accept()
+                except (BlockingIOError, InterruptedError):
+                    break               # the backlog is empty
+                except OSError as exc:
+                    if exc.errno in _ONE_CONNECTION:
+                        continue
+                    break               # the freed descriptor went elsewhere (another thread): try next round
+                _refuse(sock)
+                refused += 1
+                self.refused += 1
+            finally:
+                self._take_reserve()
+        return refused
+
+    def _take_reserve(self) -> bool:
+        if self._reserve is None:
+            try:
+                self._reserve = os.open(os.devnull, os.O_RDONLY | os.O_CLOEXEC)
             except OSError:
+                return False
+        return True
+
+    def _pause_accept(self) -> None:
+        if self._accepting:
+            try:
+                self._selector.unregister(self._server)
+            except (KeyError, ValueError, OSError):
                 pass
-            ep = SocketcandEndpoint(sock, self._new_name("sc"), display(sock.family, peer[0], peer[1]),
-                                    self.max_buffer, self.handshake_grace)
-            self._add(ep)
-            ep.greet()
-            self._dirty.add(ep)
-            log.info("hub: %s connected from %s", ep.name, ep.stats.peer)
+            self._accepting = False
+        self._accept_resume = time.monotonic() + self._accept_pause
+
+    def _resume_accept(self) -> None:
+        self._accept_resume = None
+        if not self._accepting and self._server is not None:
+            self._selector.register(self._server, selectors.EVENT_READ, self._on_accept)
+            self._accepting = True
+
+    def _trim(self) -> None:
+        """Hand the heap freed by departed clients back to the OS (glibc keeps it otherwise, and the buffers of
+        the next clients then land elsewhere in it: RSS would ratchet up with each wave of slow clients)."""
+        self._freed = 0
+        self._trim_at = None
+        self._last_trim = time.monotonic()
+        if _malloc_trim is not None:
+            _malloc_trim(0)
+            self.trims += 1
 
     def _on_endpoint(self, ep: Endpoint, key, mask) -> None:
         if mask & selectors.EVENT_READ:
@@ -301,7 +469,11 @@ class Hub:
     def _broadcast(self, src: Endpoint, msg: can.Message) -> None:
         self.broadcast += 1
         domain = src.domain
-        self._channel_broadcast[domain] = self._channel_broadcast.get(domain, 0) + 1
+        counts = self._channel_broadcast
+        try:
+            counts[domain] += 1
+        except KeyError:
+            self._new_channel(domain)
         for listener in self._listeners:
             try:
                 listener.on_message_received(msg)
@@ -324,6 +496,17 @@ class Hub:
                 ep.stats.unsupported += 1
             elif ep.queue_frame(data):
                 dirty.add(ep)
+
+    def _new_channel(self, domain: str | None) -> None:
+        """Start counting a channel's broadcasts; beyond CHANNELS_KEPT, forget the oldest channels no one is on."""
+        counts = self._channel_broadcast
+        if len(counts) >= CHANNELS_KEPT:
+            live = {ep.domain for ep in self._endpoints}
+            with self._lock:
+                for name in [name for name in counts if name not in live][:len(counts) - CHANNELS_KEPT + 1]:
+                    del counts[name]
+        with self._lock:
+            counts[domain] = 1
 
     def _release_holds(self) -> None:
         now = time.monotonic()
@@ -381,6 +564,12 @@ class Hub:
             self._by_name.pop(ep.name, None)
             self._history.append(ep.stats)
             del self._history[:-HISTORY]
+        self._freed += ep.drop_buffers()   # at once: its buffers do not wait for the cyclic garbage collector
+        ep.on_event = None                  # (the partial referred back to the endpoint: a cycle)
+        if self._freed >= TRIM_AFTER and self._trim_at is None:
+            self._trim_at = max(time.monotonic() + TRIM_DELAY, self._last_trim + TRIM_INTERVAL)
+        if self._accept_resume is not None:
+            self._accept_resume = time.monotonic()      # a descriptor is free: the paused listener may accept
         s = ep.stats
         log.info("hub: %s left (%s): received %d, forwarded %d, dropped %d frames", ep.name, reason, s.received,
                  s.forwarded, s.dropped)
@@ -399,6 +588,9 @@ class Hub:
         self._closed = True
         self._opened = False
         log.info("hub: stopped after %d frames received, %d broadcast", self.received, self.broadcast)
+        if self._refused_unlogged:
+            log.warning("hub: %d client(s) refused (out of descriptors) since the last warning, %d in all",
+                        self._refused_unlogged, self.refused)
 
     def _release_resources(self) -> None:
         for closable in (self._server, self._wake_r, self._wake_w, self._selector):
@@ -410,3 +602,6 @@ class Hub:
         if self._slcan is not None and self._slcan not in self._endpoints:
             self._slcan.close()
         self._server = self._wake_r = self._wake_w = self._selector = None
+        if self._reserve is not None:
+            os.close(self._reserve)
+            self._reserve = None

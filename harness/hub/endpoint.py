@@ -3,6 +3,7 @@ an optional hold on outgoing frames, and its statistics."""
 from __future__ import annotations
 
 import logging
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Hashable
@@ -129,6 +130,14 @@ class Endpoint:
         if self._held is not None:
             self._held.clear()
         return n
+
+    def drop_buffers(self) -> int:
+        """Let go of every buffer (a client that left); returns the bytes they had allocated."""
+        size = sys.getsizeof(self._out) + (sys.getsizeof(self._held) if self._held is not None else 0)
+        self._out = bytearray()
+        self._off = 0
+        self._held = None
+        return size
 
     def flush(self) -> int:
         """Write what the OS accepts without blocking; returns the bytes still waiting to be written (held excluded).

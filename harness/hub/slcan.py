@@ -21,6 +21,7 @@ import binascii
 import logging
 import os
 import re
+import sys
 import termios
 import time
 import tty
@@ -115,6 +116,11 @@ class SlcanEndpoint(Endpoint):
 
     def _write(self, data: memoryview) -> int:
         return os.write(self._master, data)
+
+    def drop_buffers(self) -> int:
+        size = super().drop_buffers() + sys.getsizeof(self._in)
+        self._in = bytearray()
+        return size
 
     def close(self) -> None:
         for fd in (getattr(self, "_master", -1), getattr(self, "_slave", -1)):

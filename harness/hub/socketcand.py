@@ -18,6 +18,7 @@ from __future__ import annotations
 import binascii
 import logging
 import socket
+import sys
 import time
 
 import can
@@ -177,6 +178,11 @@ class SocketcandEndpoint(Endpoint):
 
     def encode(self, msg: can.Message) -> bytes | None:
         return encode_frame(msg, self.fd)
+
+    def drop_buffers(self) -> int:
+        size = super().drop_buffers() + sys.getsizeof(self._in)
+        self._in = bytearray()
+        return size
 
     def close(self) -> None:
         try:

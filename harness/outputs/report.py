@@ -33,7 +33,9 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; }
 
 def _svg(figure) -> str:
     buffer = io.StringIO()
-    figure.savefig(buffer, format="svg", bbox_inches="tight")
+    # no date, and element ids from the content rather than random: the same run gives the same report.html
+    with matplotlib.rc_context({"svg.hashsalt": "harness-report"}):
+        figure.savefig(buffer, format="svg", bbox_inches="tight", metadata={"Date": None})
     plt.close(figure)
     text = buffer.getvalue()
     return text[text.index("<svg"):]

@@ -1,9 +1,12 @@
 """Building blocks of the plan schema shared by its sections and by the obstacle kinds that own their own schema:
-the strict base model, 3-vectors and the unit-vector check."""
+the strict base model (no string or bool read as a number, no NaN or infinity), 3-vectors, the unit-vector and
+finiteness checks."""
 from __future__ import annotations
 
 import functools
+import json
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any
@@ -13,8 +16,33 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 Vector3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
+#: Every plan model: strict types (a string or a bool is never read as a number, an int field takes no float) and
+#: finite floats only (a value that means "forever" is None or its own key, never inf).
+PLAN_MODEL = dict(frozen=True, strict=True, allow_inf_nan=False)
+
+
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", **PLAN_MODEL)
+
+
+def key_text(key: object) -> str:
+    """A key as a plan shows it: bare if TOML would take it bare, else quoted (a key may hold any character)."""
+    text = str(key)
+    return text if re.fullmatch(r"[A-Za-z0-9_-]+", text) else json.dumps(text)
+
+
+def non_finite(value: Any) -> str | None:
+    """Where a nested value (tables, arrays) holds a NaN or an infinity ("" for the value itself), else None."""
+    stack: list[tuple[str, Any]] = [("", value)]
+    while stack:
+        where, item = stack.pop()
+        if isinstance(item, float) and not math.isfinite(item):
+            return where
+        if isinstance(item, dict):
+            stack.extend((f"{where}.{key_text(key)}" if where else key_text(key), v) for key, v in item.items())
+        elif isinstance(item, (list, tuple)):
+            stack.extend((f"{where}[{i}]", v) for i, v in enumerate(item))
+    return None
 
 
 def unit_vector(value: list[float], what: str) -> list[float]:

@@ -1,8 +1,13 @@
-"""Loading a plan: TOML -> the schema -> checks against the plant FMU, the sensor file, the bus contract and the
-metric names. Every problem is one PlanError naming the file, the key and the reason (the CLI exits 2 on it)."""
+"""Loading a plan: TOML -> the schema -> checks against the plant FMU (its parameters, by the FMU itself), the
+sensor file, the bus contract, the fault kinds, the DUT node, the golden file, the metric names and the memory the
+traces need. Everything a run needs is checked here: every problem is one PlanError naming the file, the key and
+the reason (the CLI exits 2 on it)."""
 from __future__ import annotations
 
+import functools
 import hashlib
+import os
+import stat
 import tomllib
 from pathlib import Path
 
@@ -11,57 +16,105 @@ from pydantic import ValidationError
 from harness.obstacles import OBSTACLE_KINDS
 
 from buscontract.contract import ContractError, load_database
-from buscontract.events import detector_ids
+from buscontract.events import detector_ids, detector_traits
 from buscontract.goals import GoalError, goal_messages
+from harness import rigbus
 from harness.bus.faults import BUS_FAULT_KINDS
 from harness.bus.mapping import MappingError, load_mapping
 from harness.environment import pulse_site, slots_needed
 from harness.metrics import TIMING_PREFIX, MetricSources, available_metrics
+from harness.plan.fields import key_text
 from harness.plan.loaded import LoadedPlan
-from harness.plan.schema import Plan, PulseImpact
-from harness.plant import PlantConfigError, find_fmu, read_variables
+from harness.plan.schema import Plan
+from harness.parameters import ParameterError
+from harness.plant import FMUError, Plant, PlantConfigError, find_fmu, read_variables
 from harness.plant_interface import InterfaceError, PlantInterface, read_interface
 from harness.robot import Robot, RobotError, find_robot
 from harness.sensors.chain import SensorSpecError, load_sensor_spec
 from harness.sensors.kinds import SENSOR_KINDS
 
-RIG_NODES = ("plant", "operator", "sync", "dut")   # every node a bus fault may name
+RIG_NODES = (*rigbus.RIG_NODES, "dut")   # every node a bus fault may name
+MAX_PLAN_BYTES = 1 << 20                 # a plan is a short text file
+MAX_NESTING = 16                         # tables and arrays inside each other
+TRACE_MEMORY_LIMIT = 4 << 30             # bytes the traces of one run may take (rows × columns × 8)
 
 
 class PlanError(ValueError):
-    """A plan the rig cannot run; str() is one line: `file: key: reason`."""
+    """A plan the rig cannot run; str() is one line: `file: key: reason` (line breaks in it are escaped)."""
+
+    def __init__(self, message: str):
+        super().__init__(message.replace("\r", "\\r").replace("\n", "\\n"))
 
 
-
-
-def load_plan(path: str | Path) -> LoadedPlan:
+def load_plan(path: str | Path, golden_must_exist: bool = True) -> LoadedPlan:
+    """The plan in the TOML file `path`, checked. `golden_must_exist=False` is for `harness golden update`, which
+    writes the golden file."""
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as error:
-        raise PlanError(f"{path}: cannot read the plan: {error.strerror or error}") from None
+    raw = _read_plan_file(path)
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise PlanError(f"{path}: not valid TOML: {error}") from None
-    plan, robot, interface = parse_plan(data, str(path))
+    except RecursionError:
+        raise PlanError(f"{path}: not valid TOML: tables and arrays nested too deep (at most {MAX_NESTING})") from None
+    plan, robot, interface = parse_plan(data, str(path), golden_must_exist)
     return LoadedPlan(plan, str(path), hashlib.sha256(raw).hexdigest(), raw.decode("utf-8"), robot, interface)
 
 
-def load_plan_data(data: dict, source: str, text: str = "") -> LoadedPlan:
+def _read_plan_file(path: Path) -> bytes:
+    """The bytes of a plan file: a regular file (never a FIFO or a device, which would block or never end) of at
+    most MAX_PLAN_BYTES."""
+    try:
+        info = os.stat(path)
+    except OSError as error:
+        raise PlanError(f"{path}: cannot read the plan: {error.strerror or error}") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise PlanError(f"{path}: cannot read the plan: not a regular file")
+    if info.st_size > MAX_PLAN_BYTES:
+        raise PlanError(f"{path}: cannot read the plan: {info.st_size} bytes, more than a plan's "
+                        f"{MAX_PLAN_BYTES} bytes")
+    try:
+        with open(path, "rb") as file:
+            raw = file.read(MAX_PLAN_BYTES + 1)
+    except OSError as error:
+        raise PlanError(f"{path}: cannot read the plan: {error.strerror or error}") from None
+    if len(raw) > MAX_PLAN_BYTES:
+        raise PlanError(f"{path}: cannot read the plan: more than a plan's {MAX_PLAN_BYTES} bytes")
+    return raw
+
+
+def load_plan_data(data: dict, source: str, text: str = "", golden_must_exist: bool = True) -> LoadedPlan:
     """A plan from already-parsed TOML data (tests and tools that build plans in code)."""
-    plan, robot, interface = parse_plan(data, source)
+    plan, robot, interface = parse_plan(data, source, golden_must_exist)
     return LoadedPlan(plan, source, hashlib.sha256(text.encode()).hexdigest(), text, robot, interface)
 
 
-def parse_plan(data: dict, source: str) -> tuple[Plan, Robot, PlantInterface]:
+def parse_plan(data: dict, source: str, golden_must_exist: bool = True) -> tuple[Plan, Robot, PlantInterface]:
+    deep = _too_deep(data)
+    if deep is not None:
+        raise PlanError(f"{source}: {deep}: tables and arrays nested too deep (at most {MAX_NESTING})")
     try:
         plan = Plan.model_validate(data)
     except ValidationError as error:
         first = error.errors()[0]
         raise PlanError(f"{source}: {_location(first['loc'])}: {_reason(first)}") from None
-    robot, interface = check_plan(plan, source)
+    robot, interface = check_plan(plan, source, golden_must_exist)
     return plan, robot, interface
+
+
+def _too_deep(data: object) -> str | None:
+    """The key of the first value nested deeper than MAX_NESTING, else None (without recursion)."""
+    stack: list[tuple[str, object, int]] = [("", data, 0)]
+    while stack:
+        where, item, depth = stack.pop()
+        if depth > MAX_NESTING:
+            return where or "(top level)"
+        if isinstance(item, dict):
+            stack.extend((f"{where}.{key_text(key)}" if where else key_text(key), value, depth + 1)
+                         for key, value in item.items())
+        elif isinstance(item, list):
+            stack.extend((f"{where}[{i}]", value, depth + 1) for i, value in enumerate(item))
+    return None
 
 
 def _location(loc: tuple) -> str:
@@ -69,11 +122,14 @@ def _location(loc: tuple) -> str:
     for item in loc:
         if isinstance(item, int):
             parts[-1] = f"{parts[-1]}[{item}]" if parts else f"[{item}]"
-        elif item in ("pulse", "plate", *OBSTACLE_KINDS, "function-after", "function-before", "unknown"):
+        elif item in ("pulse", "plate", *OBSTACLE_KINDS, "function-after", "function-before", "unknown", *_TYPE_TAGS):
             continue  # pydantic's union/validator tags, not keys of the plan
         else:
-            parts.append(str(item))
+            parts.append(key_text(item))
     return ".".join(parts) or "(top level)"
+
+
+_TYPE_TAGS = ("float", "int", "str", "bool", "list[float]", "list[list[float]]", "constrained-float")
 
 
 def _reason(error: dict) -> str:
@@ -84,12 +140,21 @@ def _reason(error: dict) -> str:
         return "required key is missing"
     if kind == "union_tag_invalid":
         return f"kind {error.get('input', {}).get('kind')!r} is not one of {error['ctx']['expected_tags']}"
+    if kind in ("finite_number", "float_type", "int_type", "string_type", "bool_type", "list_type", "dict_type",
+                "model_type", "literal_error") or kind.startswith(("greater", "less")):
+        return f"{message} (got {_shown(error.get('input'))})"
     return message.removeprefix("Value error, ")
 
 
-def check_plan(plan: Plan, source: str) -> tuple[Robot, PlantInterface]:
-    """The checks the schema alone cannot make: against the robot's description, its FMU's interface, its bus
-    contract, mapping and sensors, and the metrics something can produce. Returns the robot and its interface."""
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def check_plan(plan: Plan, source: str, golden_must_exist: bool = True) -> tuple[Robot, PlantInterface]:
+    """The checks the schema alone cannot make: against the robot's description, its FMU (interface, and the
+    parameters by initialising it), its bus contract, mapping and sensors, the fault kinds, the DUT node, the
+    golden file, the traces' memory and the metrics something can produce. Returns the robot and its interface."""
 
     def fail(key: str, reason: str) -> None:
         raise PlanError(f"{source}: {key}: {reason}")
@@ -107,17 +172,21 @@ def check_plan(plan: Plan, source: str) -> tuple[Robot, PlantInterface]:
         interface = read_interface(variables, fmu.name)
     except (FileNotFoundError, PlantConfigError, InterfaceError) as error:
         fail("plan.plant", str(error))
+    if len(robot.sites) != interface.sites:
+        fail("plan.plant", f"{robot.source}: sites names {len(robot.sites)} contact site(s), the {fmu.name} FMU has "
+                           f"{interface.sites}")
     _check_params(plan, variables, fail)
+    _check_memory(plan, variables, channels, robot, fail)
     _check_operator(plan, robot, fail)
     _check_impacts(plan, robot, interface, fail)
     _check_obstacles(plan, robot, interface, fail)
     _check_faults(plan, robot, channels, {m.name for m in database.messages}, fail)
-    sources = MetricSources(tuple(detector_ids(robot.contract)), frozenset(m.name for m in database.messages),
-                            plan.dut.node != "none", plan.golden is not None,
-                            bool(plan.obstacle) or any(not isinstance(i, PulseImpact) for i in plan.impact),
-                            bool(mapping.actuators))
+    sources = MetricSources(tuple(detector_ids(robot.contract)), detector_traits(robot.contract),
+                            frozenset(m.name for m in database.messages), plan.dut.node != "none",
+                            plan.golden is not None, bool(plan.obstacle), bool(mapping.actuators))
     _check_expectations(plan, sources, fail)
-    _check_golden(plan, variables, channels, robot, fail)
+    _check_golden(plan, source, variables, channels, robot, golden_must_exist, fail)
+    _check_plant(fmu, plan.plant.params, plan.plan.step, fail)
     _check_dut(plan, fail)
     return robot, interface
 
@@ -131,6 +200,52 @@ def _check_params(plan: Plan, variables: dict, fail) -> None:
             fail(f"plant.params.{name}", f"is an {spec.causality}, not a parameter (the rig drives inputs)")
 
 
+def _check_plant(fmu: Path, params: dict[str, float], step: float, fail) -> None:
+    """The FMU judges its own parameters: instantiated, set, initialised and stepped once (then freed)."""
+    refusal = _plant_refusal(str(fmu), fmu.stat().st_mtime_ns, tuple(sorted(params.items())), step)
+    if refusal is not None:
+        fail("plant.params", refusal)
+
+
+@functools.lru_cache(maxsize=256)
+def _plant_refusal(fmu: str, mtime_ns: int, params: tuple[tuple[str, float], ...], step: float) -> str | None:
+    """Why the FMU refuses these parameters (in its own words, from its log), or None. Its first step, from its
+    start values, is part of the check: parameters it takes but cannot integrate (its state is non-finite at once)
+    are bad input too, not a run that ends in error."""
+    try:
+        plant = Plant(fmu, instance_name="plan-check")
+    except Exception as error:  # fmpy's own errors while loading the binary
+        return f"the plant FMU {fmu} cannot be instantiated: {error}"
+    stage = "refuses them"
+    try:
+        plant.set_parameters(dict(params))
+        plant.initialize(0.0)
+        stage = "fails its first step with them"
+        plant.do_step(0.0, step)
+    except (FMUError, PlantConfigError) as error:
+        said = plant.messages[-1].split("] ", 1)[-1] if plant.messages else str(error)
+        return f"the {plant.model_name} FMU {stage}: {said}"
+    finally:
+        plant.close()
+    return None
+
+
+def _check_memory(plan: Plan, variables: dict, channels, robot: Robot, fail) -> None:
+    """The run's traces are preallocated: rows (steps + 1) × columns × 8 bytes (and as much again for a
+    baseline run) must stay under TRACE_MEMORY_LIMIT."""
+    from harness.traces import trace_columns
+
+    section = plan.plan
+    rows = round(section.duration / section.step) + 1
+    columns = len(trace_columns(variables, channels, robot.contract)) + 1     # and the step times
+    need = rows * columns * 8 * (2 if section.baseline else 1)
+    if need > TRACE_MEMORY_LIMIT:
+        fail("plan.duration", f"duration/step = {section.duration:g}/{section.step:g} s gives traces of "
+                              f"{need / 2**30:.3g} GiB ({rows} rows × {columns} columns × 8 bytes"
+                              f"{' × 2 runs' if section.baseline else ''}), more than the "
+                              f"{TRACE_MEMORY_LIMIT / 2**30:g} GiB limit: shorten plan.duration or lengthen plan.step")
+
+
 def _check_operator(plan: Plan, robot: Robot, fail) -> None:
     goals = goal_messages(robot.contract)
     operator = plan.operator
@@ -140,15 +255,14 @@ def _check_operator(plan: Plan, robot: Robot, fail) -> None:
         fail("operator.at", f"{operator.at} is not inside the run (duration {plan.plan.duration})")
     goal = goals[operator.goal]
     try:
-        if goal.cyclic_ns:
+        if goal.streamed:
             if operator.parameters:
                 fail(f"operator.{next(iter(operator.parameters))}", f"goal {operator.goal!r} is streamed: give "
                                                                     f"its values as setpoints")
             if operator.setpoints is None:
                 fail("operator.setpoints", f"goal {operator.goal!r} is streamed and needs setpoints")
-            names = list(goal.parameters)
             for row in operator.setpoints:
-                goal.data_values(dict(zip(names, _split(row[1:], goal))))
+                goal.data_values(goal.row_values(row[1:]))
         else:
             if operator.setpoints is not None:
                 fail("operator.setpoints", f"goal {operator.goal!r} is sent once; setpoints are for a streamed goal")
@@ -161,20 +275,6 @@ def _check_operator(plan: Plan, robot: Robot, fail) -> None:
         key = "operator.tap" if operator.tap is not None and str(error).startswith("goal 'tap'") \
             and operator.goal != "tap" else "operator"
         fail(key, str(error))
-
-
-def _split(values: list[float], goal) -> list[list[float] | float]:
-    """A setpoint row's values, cut into the goal's parameters (a vector parameter takes as many as it has
-    signals); a row of the wrong length leaves a parameter short, which data_values reports."""
-    out, at = [], 0
-    for parameter in goal.parameters.values():
-        width = len(parameter.signals)
-        part = values[at:at + width]
-        out.append(part if width > 1 else (part[0] if part else []))
-        at += width
-    if at != len(values):
-        raise GoalError(f"goal {goal.goal!r}: a setpoint row takes t and {at} value(s), got {len(values)}")
-    return out
 
 
 def _check_impacts(plan: Plan, robot: Robot, interface: PlantInterface, fail) -> None:
@@ -218,19 +318,22 @@ def _check_faults(plan: Plan, robot: Robot, channels, messages: set[str], fail) 
                                       f"({', '.join(channels)})")
             if fault.kind not in SENSOR_KINDS:
                 fail(f"{key}.kind", f"{fault.kind!r} is not a sensor-fault kind ({', '.join(sorted(SENSOR_KINDS))})")
-            allowed = SENSOR_KINDS[fault.kind].parameters
+            kind = SENSOR_KINDS[fault.kind]
         else:
-            if fault.message is not None and fault.message not in messages:
-                fail(f"{key}.message", f"{fault.message!r} is not a message of the {robot.name} bus contract")
-            if fault.node is not None and fault.node not in RIG_NODES and fault.kind != "babbling":
-                fail(f"{key}.node", f"{fault.node!r} is not a node on the bus ({', '.join(RIG_NODES)})")
             if fault.kind not in BUS_FAULT_KINDS:
                 fail(f"{key}.kind", f"{fault.kind!r} is not a bus-fault kind ({', '.join(sorted(BUS_FAULT_KINDS))})")
-            allowed = BUS_FAULT_KINDS[fault.kind].parameters
-        for parameter in fault.parameters:
-            if parameter not in allowed:
-                fail(f"{key}.{parameter}", f"unknown parameter for kind {fault.kind!r} "
-                                           f"(allowed: {', '.join(sorted(allowed)) or 'none'})")
+            kind = BUS_FAULT_KINDS[fault.kind]
+            target = "message" if fault.message is not None else "node"
+            if target not in kind.targets:
+                fail(f"{key}.{target}", f"a {fault.kind} fault names its {' or '.join(kind.targets)}, not a {target}")
+            if fault.message is not None and fault.message not in messages:
+                fail(f"{key}.message", f"{fault.message!r} is not a message of the {robot.name} bus contract")
+            if fault.node is not None and not kind.adds_node and fault.node not in RIG_NODES:
+                fail(f"{key}.node", f"{fault.node!r} is not a node on the bus ({', '.join(RIG_NODES)})")
+        try:
+            kind.check_parameters(fault.given)
+        except ParameterError as error:
+            fail(f"{key}.{error.parameter}", error.detail)
 
 
 def _check_expectations(plan: Plan, sources: MetricSources, fail) -> None:
@@ -246,9 +349,11 @@ def _check_expectations(plan: Plan, sources: MetricSources, fail) -> None:
             fail(f"expect[{i}].metric", f"no producer computes {metric!r} for this plant, contract and DUT")
 
 
-def _check_golden(plan: Plan, variables: dict, channels, robot: Robot, fail) -> None:
+def _check_golden(plan: Plan, source: str, variables: dict, channels, robot: Robot, must_exist: bool,
+                  fail) -> None:
     if plan.golden is None:
         return
+    from harness.golden import golden_path
     from harness.traces import trace_columns
 
     known = trace_columns(variables, channels, robot.contract)
@@ -258,16 +363,21 @@ def _check_golden(plan: Plan, variables: dict, channels, robot: Robot, fail) -> 
                                    f"diag.<signal>)")
     for signal in plan.golden.tolerance:
         if signal not in plan.golden.signals:
-            fail(f"golden.tolerance.{signal}", "not one of golden.signals")
+            fail(f"golden.tolerance.{key_text(signal)}", "not one of golden.signals")
+    path = golden_path(plan.golden, source)     # a relative trace: beside the plan (harness.golden)
+    if must_exist and not path.is_file():
+        fail("golden.trace", f"no golden file {str(path)!r} (write it with `harness golden update PLAN`)")
 
 
 def _check_dut(plan: Plan, fail) -> None:
-    """The DUT node must import (the one place the rig imports production code: by the path the plan names)."""
+    """The DUT node must import (the one place the rig imports production code: by the path the plan names), be a
+    node class, and take the plan's preset and config when it is built."""
     if plan.dut.node in ("none", "external"):
         return
-    from harness.dut_loader import DutLoadError, load_dut_class
+    from harness.dut_loader import DutLoadError, check_node
 
     try:
-        load_dut_class(plan.dut.node)
+        check_node(plan.dut.node, plan.dut.preset, plan.dut.config)
     except DutLoadError as error:
-        fail("dut.node", str(error).removeprefix("dut.node: "))
+        key, _, reason = str(error).partition(": ")
+        fail(key, reason)

@@ -1,18 +1,22 @@
 """The test-plan schema (DESIGN.md §3), in code: pydantic models with defaults that make a short plan complete,
-exported as JSON Schema by `harness plan schema`. SI floats throughout; unknown keys are errors."""
+exported as JSON Schema by `harness plan schema`. SI floats throughout, finite and strictly typed; unknown keys
+are errors."""
 from __future__ import annotations
 
+import math
+import re
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
 
 from harness.obstacles import OBSTACLE_KINDS
 from harness.obstacles.plate import PlateImpact
-from harness.plan.fields import Strict, Vector3, unit_vector
+from harness.plan.fields import PLAN_MODEL, Strict, Vector3, non_finite, unit_vector
 
-GOALS = ("hold", "move_to", "circumnutation", "trajectory", "tap", "surface_follow", "enable", "estop")
 OPS = ("<", "<=", "==", ">=", ">")
 GoalValue = Union[float, list[float], str]
+#: CAN bitrates a lockstep bus takes [bit/s]: ISO 11898's nominal range; an FD data phase up to CAN SIC XL's.
+NOMINAL_BITRATES, DATA_BITRATES = (10_000, 1_000_000), (10_000, 20_000_000)
 
 
 class PlanSection(Strict):
@@ -20,16 +24,18 @@ class PlanSection(Strict):
     plant: str = Field(pattern=r"^[a-z][a-z0-9_]*$",
                        description="robot name: its description fixtures/robots/<plant>.toml (or HARNESS_ROBOT_PATH)")
     duration: float = Field(gt=0.0, le=3600.0, description="simulated seconds")
-    step: float = Field(0.001, gt=0.0, le=0.01, description="communication step h [s]")
-    seed: int = Field(0, ge=0, description="seeds every random stream (with the stream's own name)")
+    step: float = Field(0.001, ge=1e-6, le=0.01, description="communication step h [s] (virtual time counts ns)")
+    seed: int = Field(0, ge=0, lt=2**64, description="seeds every random stream (with the stream's own name)")
     tags: list[str] = Field(default_factory=list, description="pytest markers; `slow` plans run on request")
-    dut_phase: float = Field(0.0005, gt=0.0, description="when the DUT steps within a step [s]")
+    dut_phase: float = Field(0.0005, ge=1e-9, description="when the DUT steps within a step [s]")
     window: float = Field(0.1, gt=0.0, description="W: a detection within [onset, onset + W] is a true positive [s]")
     baseline: bool = Field(False, description="also run without impacts and obstacles (a no-contact baseline)")
-    bitrate: int | None = Field(None, gt=0, description="main-bus (nominal) bitrate of the lockstep bus [bit/s]; "
-                                                        "default: the robot's")
-    data_bitrate: int | None = Field(None, gt=0, description="CAN FD data-phase bitrate [bit/s]; default: the "
-                                                             "robot's (none: classic CAN)")
+    bitrate: int | None = Field(None, ge=NOMINAL_BITRATES[0], le=NOMINAL_BITRATES[1],
+                                description="main-bus (nominal) bitrate of the lockstep bus [bit/s]; default: the "
+                                            "robot's")
+    data_bitrate: int | None = Field(None, ge=DATA_BITRATES[0], le=DATA_BITRATES[1],
+                                     description="CAN FD data-phase bitrate [bit/s]; default: the robot's (none: "
+                                                 "classic CAN)")
     exact_stuffing: bool = Field(True, description="exact stuff bits (True) or the worst case (fast mode)")
 
     @model_validator(mode="after")
@@ -47,22 +53,15 @@ class PlantSection(Strict):
     fmi: Literal[2, 3] = Field(3, description="FMI version of the plant FMU")
 
 
-class TapMode(Strict):
-    """Tap mode on top of a motion goal: on a detected contact, back off by `depth` and tap again."""
-
-    depth: float = Field(ge=0.0, description="how far to back off from the contact [rad]")
-    period: float = Field(gt=0.0, description="duration of one back-off-and-return [s]")
-    count: int = Field(0, ge=0, le=254, description="taps per contact (0 = until the run ends)")
-
-
 class OperatorSection(BaseModel):
     """The operator's goal. Its parameters are the other keys: each fills the goal message's DBC signals whose
     GoalParameter attribute names it (a vector fills them in signal order); the loader checks them against the
     robot's bus contract."""
 
-    model_config = ConfigDict(extra="allow", frozen=True)
+    model_config = ConfigDict(extra="allow", **PLAN_MODEL)
 
-    goal: Literal[GOALS] = "hold"  # type: ignore[valid-type]
+    goal: str = Field("hold", pattern=r"^[a-z][a-z0-9_]*$", description="a goal of the robot's bus contract "
+                                                                       "(its DBC's GoalName attributes)")
     enable: bool = Field(True, description="send the enable goal at the start")
     at: float = Field(0.0, ge=0.0, description="when the goal is sent [s]")
     setpoints: list[list[float]] | None = Field(
@@ -83,6 +82,8 @@ class OperatorSection(BaseModel):
             times = [row[0] for row in self.setpoints]
             if any(b <= a for a, b in zip(times, times[1:])):
                 raise ValueError("setpoint times must increase")
+            if times[0] < 0:
+                raise ValueError("setpoint times must not be negative")
         return self
 
     @property
@@ -96,6 +97,8 @@ def _goal_value(key: str, value: object) -> None:
         return
     if not numbers or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in numbers):
         raise ValueError(f"goal parameter {key} must be a number, a list of numbers or a value name, not {value!r}")
+    if any(not math.isfinite(v) for v in numbers):
+        raise ValueError(f"goal parameter {key} must be finite, not {value!r}")
 
 
 class PulseImpact(Strict):
@@ -129,7 +132,7 @@ Impact = Annotated[Union[Annotated[PulseImpact, Tag("pulse")], Annotated[PlateIm
 
 def _obstacle_kind(value: Any) -> str:
     kind = value.get("kind") if isinstance(value, dict) else getattr(value, "kind", None)
-    return kind if kind in OBSTACLE_KINDS else "unknown"
+    return kind if isinstance(kind, str) and kind in OBSTACLE_KINDS else "unknown"
 
 
 #: The obstacle union, built from the registry: each kind owns its schema (harness/obstacles/<kind>.py).
@@ -142,7 +145,7 @@ class Fault(BaseModel):
     """A sensor fault (signal = "<FMU variable>") or a bus fault (message = "<DBC message>" | node = "<node>");
     kind-specific parameters sit beside these keys."""
 
-    model_config = ConfigDict(extra="allow", frozen=True)
+    model_config = ConfigDict(extra="allow", **PLAN_MODEL)
 
     kind: str
     signal: str | None = None
@@ -159,33 +162,57 @@ class Fault(BaseModel):
             raise ValueError("give exactly one of signal (a sensor fault), message or node (a bus fault)")
         if self.end is not None and self.end <= self.start:
             raise ValueError(f"end {self.end} must come after start {self.start}")
-        for key, value in (self.model_extra or {}).items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"parameter {key} must be a number, not {value!r}")
-        return self
+        return self   # the parameters: the kind's own class checks them (the loader asks it)
+
+    @property
+    def given(self) -> dict[str, Any]:
+        """The kind-specific parameters as the plan gives them (checked by the kind: harness/parameters.py)."""
+        return dict(self.model_extra or {})
 
     @property
     def parameters(self) -> dict[str, float]:
         return {key: float(value) for key, value in (self.model_extra or {}).items()}
 
 
+_IDENTIFIER = r"[A-Za-z_][A-Za-z0-9_]*"
+_MODULE, _CLASS = re.compile(rf"{_IDENTIFIER}(\.{_IDENTIFIER})*"), re.compile(_IDENTIFIER)
+
+
 class DutSection(Strict):
-    node: str = Field("none", description='"module:Class", "external" or "none"')
+    node: str = Field("none", description='"module:Class" (a class with the node interface), "external" or "none"')
     preset: str | None = None
-    config: dict[str, Any] = Field(default_factory=dict)
+    config: dict[str, Any] = Field(default_factory=dict, description="the node's own settings (finite numbers)")
 
     @field_validator("node")
     @classmethod
     def _form(cls, value: str) -> str:
-        if value not in ("external", "none") and ":" not in value:
+        if value in ("external", "none"):
+            return value
+        module, colon, name = value.partition(":")
+        if not colon:
             raise ValueError(f'{value!r} is not "module:Class", "external" or "none"')
+        if not _MODULE.fullmatch(module):
+            raise ValueError(f'{value!r}: {module!r} is not a module path (give "module:Class")' if module else
+                             f'{value!r} names no module (give "module:Class")')
+        if not _CLASS.fullmatch(name):
+            raise ValueError(f'{value!r}: {name!r} is not a class name (give "module:Class")' if name else
+                             f'{value!r} names no class (give "module:Class")')
+        return value
+
+    @field_validator("config")
+    @classmethod
+    def _finite(cls, value: dict[str, Any]) -> dict[str, Any]:
+        where = non_finite(value)
+        if where is not None:
+            raise ValueError(f"{where} is not a finite number (NaN and infinities are refused)")
         return value
 
 
 class GoldenSection(Strict):
     trace: str = Field(description="golden file, e.g. fixtures/golden/<plan>.parquet")
     signals: list[str] = Field(min_length=1)
-    tolerance: dict[str, float] = Field(default_factory=dict, description="absolute tolerance per signal")
+    tolerance: dict[str, Annotated[float, Field(ge=0.0)]] = Field(default_factory=dict,
+                                                                  description="absolute tolerance per signal")
     default_tolerance: float = Field(1e-9, ge=0.0)
     decimate: int = Field(10, ge=1, description="keep every n-th sample in the golden file")
 

@@ -1,17 +1,20 @@
-"""Sensor-chain elements, one registered class per kind; each transforms one sample and has its own seeded
-random stream. `stage` orders a channel's elements the way a physical sensor does: errors of the quantity first,
-then the transducer (non-linearity, noise, saturation, quantiser), then the digital faults (stuck, delay, dropout)."""
+"""Sensor-chain elements, one registered class per kind; each transforms one sample, has its own seeded random
+stream and checks its own parameters (`check_parameters`, also at plan load). `stage` orders a channel's elements
+the way a physical sensor does: errors of the quantity first, then the transducer (non-linearity, noise,
+saturation, quantiser), then the digital faults (stuck, delay, dropout)."""
 from __future__ import annotations
 
 import math
 import random
 from collections import deque
-from typing import ClassVar
+from typing import ClassVar, Mapping
 
+from harness.parameters import ParameterError, check_names, in_range, not_negative, positive, probability, whole
 from harness.registry import registrar
 
 SENSOR_KINDS: dict[str, type["SensorElement"]] = {}
 S_PER_NS = 1e-9
+MAX_DELAY_SAMPLES = 1_000_000        # a delay fault's longest history (its buffer is preallocated)
 
 
 class SensorSpecError(ValueError):
@@ -38,15 +41,27 @@ class SensorElement:
         self.channel = channel
         self.rng = rng
         self.start_ns, self.end_ns = start_ns, end_ns
-        self.params = {**{k: v for k, v in self.parameters.items() if v is not None}, **params}
-        self.validate()
+        try:
+            self.params = self.check_parameters(params)
+        except ParameterError as error:
+            raise SensorSpecError(f"{channel}: {self.kind}: {error}") from None
+        self.setup()
 
-    def validate(self) -> None:
-        """Check the parameters; raise SensorSpecError naming channel and key."""
+    @classmethod
+    def check_parameters(cls, given: Mapping[str, float]) -> dict[str, float]:
+        """The kind's parameters, defaults filled in, if every one is known, given when required, finite and in
+        its range; else a ParameterError naming it (the plan loader reports it under the fault's key)."""
+        check_names(cls.kind, cls.parameters, given)
+        params = {**{k: v for k, v in cls.parameters.items() if v is not None}, **given}
+        cls.check(params)
+        return params
 
-    def _positive(self, key: str) -> None:
-        if not self.params[key] > 0:
-            raise SensorSpecError(f"{self.channel}: {self.kind}: {key} = {self.params[key]} must be positive")
+    @classmethod
+    def check(cls, params: Mapping[str, float]) -> None:
+        """The ranges of the kind's parameters (they are known, present and finite here)."""
+
+    def setup(self) -> None:
+        """The element's state, once its parameters are checked."""
 
     def active(self, t_ns: int) -> bool:
         return t_ns >= self.start_ns and (self.end_ns is None or t_ns < self.end_ns)
@@ -74,9 +89,11 @@ class Drift(SensorElement):
     stage = 11
     parameters = {"rate": 0.0, "random_walk": 0.0}
 
-    def validate(self):
-        if self.params["random_walk"] < 0:
-            raise SensorSpecError(f"{self.channel}: drift: random_walk must not be negative")
+    @classmethod
+    def check(cls, params):
+        not_negative(params, "random_walk")
+
+    def setup(self):
         self._walk = 0.0
         self._last_ns: int | None = None
 
@@ -94,8 +111,10 @@ class Nonlinearity(SensorElement):
     stage = 20
     parameters = {"fraction": None, "full_scale": None}
 
-    def validate(self):
-        self._positive("full_scale")
+    @classmethod
+    def check(cls, params):
+        positive(params, "full_scale")
+        in_range(params, "fraction", -1.0, 1.0)
 
     def transform(self, t_ns, value):
         full_scale = self.params["full_scale"]
@@ -108,9 +127,9 @@ class WhiteNoise(SensorElement):
     stage = 30
     parameters = {"sigma": None}
 
-    def validate(self):
-        if self.params["sigma"] < 0:
-            raise SensorSpecError(f"{self.channel}: noise: sigma must not be negative")
+    @classmethod
+    def check(cls, params):
+        not_negative(params, "sigma")
 
     def transform(self, t_ns, value):
         return value + self.rng.gauss(0.0, self.params["sigma"])
@@ -123,9 +142,9 @@ class Spikes(SensorElement):
     stage = 35
     parameters = {"probability": None, "amplitude": None}
 
-    def validate(self):
-        if not 0 <= self.params["probability"] <= 1:
-            raise SensorSpecError(f"{self.channel}: spikes: probability must lie in [0, 1]")
+    @classmethod
+    def check(cls, params):
+        probability(params, "probability")
 
     def transform(self, t_ns, value):
         if self.rng.random() < self.params["probability"]:
@@ -138,9 +157,10 @@ class Saturation(SensorElement):
     stage = 40
     parameters = {"low": None, "high": None}
 
-    def validate(self):
-        if not self.params["low"] < self.params["high"]:
-            raise SensorSpecError(f"{self.channel}: range: low must be below high")
+    @classmethod
+    def check(cls, params):
+        if not params["low"] < params["high"]:
+            raise ParameterError("high", f"must be above low ({params['low']!r})", params["high"])
 
     def transform(self, t_ns, value):
         return min(max(value, self.params["low"]), self.params["high"])
@@ -154,8 +174,9 @@ class Quantiser(SensorElement):
     stage = 50
     parameters = {"step": None}
 
-    def validate(self):
-        self._positive("step")
+    @classmethod
+    def check(cls, params):
+        positive(params, "step")
 
     def transform(self, t_ns, value):
         step = self.params["step"]
@@ -169,7 +190,7 @@ class StuckAt(SensorElement):
     stage = 60
     parameters = {"value": math.nan}
 
-    def validate(self):
+    def setup(self):
         self._held: float | None = None
 
     def transform(self, t_ns, value):
@@ -187,10 +208,12 @@ class Delay(SensorElement):
     stage = 70
     parameters = {"samples": None}
 
-    def validate(self):
+    @classmethod
+    def check(cls, params):
+        whole(params, "samples", 1, MAX_DELAY_SAMPLES)
+
+    def setup(self):
         samples = self.params["samples"]
-        if samples < 1 or samples != int(samples):
-            raise SensorSpecError(f"{self.channel}: delay: samples = {samples} must be a whole number ≥ 1")
         self._buffer: deque[float] = deque(maxlen=int(samples) + 1)
 
     def transform(self, t_ns, value):
@@ -208,9 +231,9 @@ class Dropout(SensorElement):
     stage = 80
     parameters = {"probability": 1.0}
 
-    def validate(self):
-        if not 0 <= self.params["probability"] <= 1:
-            raise SensorSpecError(f"{self.channel}: dropout: probability must lie in [0, 1]")
+    @classmethod
+    def check(cls, params):
+        probability(params, "probability")
 
     def transform(self, t_ns, value):
         if self.params["probability"] >= 1.0 or self.rng.random() < self.params["probability"]:
