@@ -131,9 +131,6 @@ def _config(extra: str) -> tuple[str, str]:
 
 
 PULSE = "t = 1.0\nduration = 0.02\npeak_force = 0.4\ndirection = [1.0, 0.0, 0.0]"
-FMU_MUST_REFUSE = pytest.mark.xfail(reason="the Tendril FMU accepts it: model_prepare (fmus/tendril/model.c) must "
-                                           "refuse it, the rig asks the FMU", strict=False)
-
 #: Issue 10, measured on the landed code: broken plans that reached the run and ended with exit 3, plans accepted
 #: that should not be, and misleading messages. Each is now refused at load: exit 2, one line naming the key (and,
 #: where the old message misled, what the reason must say).
@@ -185,10 +182,9 @@ MEASURED = [
     ("plant m_tip zero (the FMU refuses it)", _params("m_tip = 0.0"), "plant.params", "m_tip must be positive"),
     ("plant R negative (the FMU refuses it)", _params("R = -0.005"), "plant.params", "R must be positive"),
     ("plant tau_m zero (the FMU refuses it)", _params("tau_m = 0.0"), "plant.params", "tau_m must be positive"),
-    pytest.param("plant EI zero", _params("EI = 0.0"), "plant.params", "EI", marks=FMU_MUST_REFUSE,
-                 id="plant EI zero"),
-    pytest.param("plant T_max negative", _params("T_max = -1.0"), "plant.params", "T_max", marks=FMU_MUST_REFUSE,
-                 id="plant T_max negative"),
+    ("plant EI zero (the FMU refuses it)", _params("EI = 0.0"), "plant.params", "EI must be positive"),
+    ("plant T_max negative (the FMU refuses it)", _params("T_max = -1.0"), "plant.params",
+     "T_max must not be negative"),
     ("plant EI inf", _params("EI = inf"), "plant.params.EI", "finite"),
     ("inf peak force", ("peak_force = 0.4", "peak_force = inf"), "impact[0].peak_force", "finite"),
     ("inf plate stiffness", (PULSE, 'kind = "plate"\nnormal = [1.0, 0.0, 0.0]\npath = [[0.5, -0.06], [1.0, 0.003]]\n'

@@ -49,8 +49,11 @@ int model_prepare(ModelData *data, const double *v, char *why, size_t why_size) 
     if (!(v[VR_m_tip] > 0.0)) return reject(why, why_size, "m_tip must be positive");
     if (!(v[VR_m_rod] >= 0.0)) return reject(why, why_size, "m_rod must not be negative");
     if (!(v[VR_R] > 0.0)) return reject(why, why_size, "R must be positive");
-    if (!(v[VR_EI] >= 0.0) || !(v[VR_k_t] > 0.0) || !(v[VR_c_t] >= 0.0) || !(v[VR_B] >= 0.0))
-        return reject(why, why_size, "EI, c_t and B must not be negative and k_t must be positive");
+    /* A rod without bending stiffness holds no posture (MODELS.md §4a): EI must be positive. */
+    if (!(v[VR_EI] > 0.0)) return reject(why, why_size, "EI must be positive");
+    if (!(v[VR_k_t] > 0.0) || !(v[VR_c_t] >= 0.0) || !(v[VR_B] >= 0.0))
+        return reject(why, why_size, "c_t and B must not be negative and k_t must be positive");
+    if (!(v[VR_T_max] >= 0.0)) return reject(why, why_size, "T_max must not be negative");
     if (!(v[VR_tau_m] > 0.0)) return reject(why, why_size, "tau_m must be positive");
     if (v[VR_actuation] != 0.0 && v[VR_actuation] != 1.0)
         return reject(why, why_size, "actuation must be 0 (motor position) or 1 (tension)");
