@@ -67,10 +67,13 @@ def bare_us(version: int) -> float:
 
 
 def model_us(version: int) -> float:
-    """C model cost per 1 ms of simulated time: one doStep over STEPS ms (the same 10 RK4 substeps per ms)."""
+    """C model cost per 1 ms of simulated time: doSteps of 5 s each over STEPS ms (the same 10 RK4 substeps per
+    ms; the layer allows at most 100 000 substeps in one step)."""
+    chunk = 5000                                  # ms per doStep: 50 000 substeps
     with _plant(version) as plant:
         started = time.perf_counter()
-        plant.do_step(0.0, STEPS * H)
+        for first in range(0, STEPS, chunk):
+            plant.do_step(first * H, min(chunk, STEPS - first) * H)
         return (time.perf_counter() - started) / STEPS * 1e6
 
 
