@@ -30,6 +30,18 @@ def frame(seq, tx):
     return can.Message(arbitration_id=tx, is_extended_id=tx > 0x7FF, data=data)
 def say(**kw):
     print(json.dumps(kw), flush=True)
+def receive(bus, rx, expect, got, check=lambda m: True):
+    # count the frames with id rx, in sequence order; `check` judges each one (got["ok"])
+    deadline = time.monotonic() + 120
+    while got["n"] < expect and time.monotonic() < deadline:
+        m = bus.recv(1.0)
+        if m is None or m.arbitration_id != rx:
+            continue
+        if struct.unpack(">I", m.data[:4])[0] != got["n"]:
+            got["order"] = False
+        got["ok"] = got["ok"] and check(m)
+        got["n"] += 1
+        got["last"] = time.time()
 """
 
 # Stock socketcand client: send N frames with id TX, receive EXPECT frames with id RX; report times.
@@ -38,20 +50,10 @@ import threading
 port, tx, rx = int(sys.argv[1]), int(sys.argv[2], 16), int(sys.argv[3], 16)
 n, expect = int(sys.argv[4]), int(sys.argv[5])
 bus = can.Bus(interface="socketcand", host="127.0.0.1", port=port, channel="can0")
-got = {"n": 0, "last": None, "order": True}
-def receive():
-    deadline = time.monotonic() + 120
-    while got["n"] < expect and time.monotonic() < deadline:
-        m = bus.recv(1.0)
-        if m is None or m.arbitration_id != rx:
-            continue
-        if struct.unpack(">I", m.data[:4])[0] != got["n"]:
-            got["order"] = False
-        got["n"] += 1
-        got["last"] = time.time()
+got = {"n": 0, "last": None, "order": True, "ok": True}
 say(ready=True)
 sys.stdin.readline()
-t = threading.Thread(target=receive)
+t = threading.Thread(target=receive, args=(bus, rx, expect, got))
 t.start()
 t0 = time.time()
 for seq in range(n):
@@ -73,21 +75,12 @@ def fd_frame(seq):
     return can.Message(arbitration_id=tx, is_extended_id=False, is_fd=True, bitrate_switch=True,
                        data=struct.pack(">I", seq) + tail)
 make = fd_frame if kind == "fd" else (lambda seq: frame(seq, tx))
-got = {"n": 0, "last": None, "order": True, "fd": True}
-def receive():
-    deadline = time.monotonic() + 120
-    while got["n"] < expect and time.monotonic() < deadline:
-        m = bus.recv(1.0)
-        if m is None or m.arbitration_id != rx:
-            continue
-        if struct.unpack(">I", m.data[:4])[0] != got["n"]:
-            got["order"] = False
-        got["fd"] &= m.is_fd == (kind == "fd") and (kind != "fd" or (m.bitrate_switch and len(m.data) == 64))
-        got["n"] += 1
-        got["last"] = time.time()
+got = {"n": 0, "last": None, "order": True, "ok": True}
+def as_sent(m):
+    return m.is_fd == (kind == "fd") and (kind != "fd" or (m.bitrate_switch and len(m.data) == 64))
 say(ready=True)
 sys.stdin.readline()
-t = threading.Thread(target=receive)
+t = threading.Thread(target=receive, args=(bus, rx, expect, got, as_sent))
 t.start()
 frames = [make(seq) for seq in range(n)]
 t0 = time.time()
@@ -95,7 +88,7 @@ for message in frames:
     bus.send(message)
 t1 = time.time()
 t.join(130)
-say(sent=n, send_start=t0, send_end=t1, received=got["n"], last=got["last"], order=got["order"] and got["fd"])
+say(sent=n, send_start=t0, send_end=t1, received=got["n"], last=got["last"], order=got["order"] and got["ok"])
 bus.shutdown()
 """
 

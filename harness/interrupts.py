@@ -93,15 +93,10 @@ class Interrupts:
     def shielded(self) -> Iterator[None]:
         """A signal inside the block waits; it is raised after the block if the code around it is open (call
         `take()` inside to record it instead)."""
-        if threading.get_ident() != self._main:
+        with self.waiting():
             yield
-            return
-        before, self.open = self.open, False
-        try:
-            yield
-        finally:
-            self.open = before
-        self.deliver()
+        if threading.get_ident() == self._main:
+            self.deliver()
 
     @contextmanager
     def waiting(self) -> Iterator[None]:
