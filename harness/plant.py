@@ -6,6 +6,7 @@ value-reference arrays and value buffers allocated once; fmpy's convenience gett
 from __future__ import annotations
 
 import ctypes
+import math
 import os
 import shutil
 from collections import deque
@@ -42,6 +43,20 @@ class VariableSpec:
     unit: str
     start: float | None
     description: str
+    minimum: float | None = None          # the declared range (FMI min/max, inclusive); None: no bound
+    maximum: float | None = None
+
+    def outside(self, value: float) -> bool:
+        """Whether a value lies outside the declared range (NaN always does)."""
+        low = -math.inf if self.minimum is None else self.minimum
+        high = math.inf if self.maximum is None else self.maximum
+        return not low <= value <= high
+
+    def range_text(self) -> str:
+        low = "-inf" if self.minimum is None else f"{self.minimum:g}"
+        high = "inf" if self.maximum is None else f"{self.maximum:g}"
+        unit = "" if self.unit == "1" else f" {self.unit}"
+        return f"[{low}, {high}]{unit}"
 
 
 def fmu_search_path() -> list[Path]:
@@ -334,5 +349,6 @@ class Plant:
 def _spec(variable) -> VariableSpec:
     start = None if variable.start is None else float(variable.start)
     unit = variable.unit or (variable.declaredType.unit if variable.declaredType is not None else None) or "1"
+    bounds = [None if bound is None else float(bound) for bound in (variable.min, variable.max)]
     return VariableSpec(variable.name, int(variable.valueReference), variable.causality, variable.variability,
-                        unit, start, variable.description or "")
+                        unit, start, variable.description or "", *bounds)

@@ -1,6 +1,7 @@
 """FMI misuse answers with an error status and a log message, never a crash: raw library calls, no fmpy guards.
-The layer refuses what it cannot do: a substep below 1e-7 s or a non-finite parameter at initialisation; a step
-needing more than 100 000 substeps, a non-finite input or a pulse shape other than 0/1 at doStep, changing nothing."""
+The layer refuses what it cannot do: a value outside its declared range (FMI min/max) when it is set; a non-finite
+parameter at initialisation; a step needing more than 100 000 substeps, a non-finite input or a pulse shape other
+than 0/1 at doStep, changing nothing."""
 from __future__ import annotations
 
 import ctypes
@@ -133,7 +134,7 @@ def test_outputs_and_time_cannot_be_set(raw):
 
 
 def test_invalid_parameters_refuse_initialisation(raw):
-    assert raw.set(raw.vr["m_tip"], -1.0) == OK
+    assert raw.set(raw.vr["m_tip"], 0.0) == OK  # inside the declared [0, inf]; model_prepare wants m_tip > 0
     if raw.version == 3:
         assert raw.dll.fmi3EnterInitializationMode(raw.instance, False, 0.0, 0.0, False, 0.0) == OK
         assert raw.dll.fmi3ExitInitializationMode(raw.instance) == ERROR
@@ -144,10 +145,15 @@ def test_invalid_parameters_refuse_initialisation(raw):
 
 
 def test_non_finite_state_ends_the_run_with_an_error(raw):
-    # finite inputs too large for the state (non-finite inputs are refused before integrating, below)
-    raw.set_named(pulse_1_peak=1e308, pulse_1_duration=0.01, pulse_1_shape=1.0)
+    # Inputs inside their ranges can still drive the state out of the model's domain: the largest tap held for
+    # 50 ms bends the rod towards |theta| = 2 pi, where M(theta) loses rank (MODELS.md §2).
+    raw.set_named(pulse_1_onset=0.01, pulse_1_peak=20.0, pulse_1_duration=0.05, pulse_1_shape=1.0)
     raw.initialize()
-    assert raw.do_step(0.0, 1e-3) == ERROR
+    t, status = 0.0, OK
+    while status == OK and t < 0.5:
+        status = raw.do_step(t, 1e-3)
+        t += 1e-3
+    assert status == ERROR and t < 0.5
     assert raw.logged("became non-finite")
     assert raw.set(raw.vr["pulse_1_peak"], 1.0) == ERROR  # stays in the error state
     assert raw.do_step(1e-3, 1e-3) == ERROR
@@ -186,10 +192,10 @@ def test_fmu_state_round_trip(raw):
 # --- the layer refuses what it cannot do (issue 10) ---------------------------------------------------------------
 
 @pytest.mark.parametrize("substep", [1e-300, 1e-12, 9.9e-8, 0.0, -1e-4])
-def test_substep_below_the_bound_refuses_initialisation(raw, substep):
-    raw.set_named(substep=substep)
-    assert raw.enter_and_exit_initialization() == ERROR
-    assert raw.logged(f"invalid parameters: substep = {substep:g} s is below the smallest substep, 1e-07 s")
+def test_substep_below_the_bound_is_refused(raw, substep):
+    assert raw.set(raw.vr["substep"], substep) == ERROR  # the declared range [1e-7, inf]
+    assert raw.logged(f"SetFloat64 substep = {substep:g}: outside its declared range [1e-07, inf]")
+    raw.initialize()
 
 
 def test_smallest_substep_is_accepted(raw):
@@ -198,9 +204,9 @@ def test_smallest_substep_is_accepted(raw):
     assert raw.do_step(0.0, 1e-3) == OK  # 10 000 substeps
 
 
-@pytest.mark.parametrize("name, value", [("substep", math.nan), ("substep", math.inf), ("EI", math.inf),
+@pytest.mark.parametrize("name, value", [("g_x", math.inf), ("substep", math.inf), ("EI", math.inf),
                                          ("T_max", math.inf), ("g_z", math.nan), ("theta_x_start", -math.inf),
-                                         ("friction_mu", math.nan)])
+                                         ("theta_y_start", math.nan)])
 def test_non_finite_parameter_refuses_initialisation(raw, name, value):
     raw.set_named(**{name: value})
     assert raw.enter_and_exit_initialization() == ERROR
@@ -233,9 +239,9 @@ def test_substep_count_is_bounded_for_the_smallest_substep(raw):
     assert raw.logged("needs 5e+06 substeps")
 
 
-@pytest.mark.parametrize("name, value", [("u_cmd_1", math.nan), ("T_cmd_2", -math.inf), ("pulse_1_peak", math.inf),
+@pytest.mark.parametrize("name, value", [("u_cmd_1", math.nan), ("T_cmd_2", -math.inf), ("pulse_1_onset", math.inf),
                                          ("obstacle_1_d", math.nan), ("sphere_1_radius", math.inf),
-                                         ("pulse_1_shape", math.nan)])
+                                         ("pulse_1_duration", math.inf)])
 def test_non_finite_input_makes_the_step_an_error(raw, name, value):
     raw.set_named(pulse_1_duration=0.01)
     raw.initialize()
@@ -249,7 +255,7 @@ def test_non_finite_input_makes_the_step_an_error(raw, name, value):
     assert raw.do_step(1e-3, 1e-3) == OK
 
 
-@pytest.mark.parametrize("shape", [2.0, 0.5, -1.0])
+@pytest.mark.parametrize("shape", [0.5, 1e-9, 0.999])
 def test_pulse_shape_other_than_0_or_1_is_an_error_while_the_pulse_is_active(raw, shape):
     raw.set_named(pulse_1_shape=shape)  # no pulse (duration 0): the shape is not used, and not checked
     raw.initialize()
@@ -269,12 +275,61 @@ def test_pulse_shape_is_checked_for_any_model(probe_fmu_dir, monkeypatch):
     for version in (3, 2):
         fmu = RawFmu(find_fmu("Probe", version), version)
         try:
-            fmu.set_named(pulse_1_duration=0.01, pulse_1_shape=3.0)
+            fmu.set_named(pulse_1_duration=0.01, pulse_1_shape=0.25)
             fmu.initialize()
             assert fmu.do_step(0.0, 1e-3) == ERROR
-            assert fmu.logged("pulse_1_shape = 3 must be 0 (half-sine) or 1 (rectangle)")
+            assert fmu.logged("pulse_1_shape = 0.25 must be 0 (half-sine) or 1 (rectangle)")
         finally:
             fmu.close()
+
+
+def _declared_ranges(path) -> dict[str, tuple[float, float]]:
+    """The model description's min/max, read here with fmpy (not the rig's reader)."""
+    return {v.name: (-math.inf if v.min is None else float(v.min), math.inf if v.max is None else float(v.max))
+            for v in read_model_description(str(path)).modelVariables if v.min is not None or v.max is not None}
+
+
+def test_the_interface_inputs_declare_their_ranges(tendril_fmu, tendril_fmu2):
+    for path in (tendril_fmu, tendril_fmu2):
+        ranges = _declared_ranges(path)
+        assert ranges["pulse_1_peak"] == (0.0, 20.0) and ranges["pulse_1_shape"] == (0.0, 1.0)
+        assert ranges["pulse_1_duration"] == (0.0, math.inf)
+        for k in range(1, 7):
+            assert ranges[f"obstacle_{k}_stiffness"] == (0.0, 1e6) and ranges[f"obstacle_{k}_damping"][0] == 0.0
+        for k in (1, 2):
+            assert ranges[f"sphere_{k}_radius"] == (0.0, math.inf) and ranges[f"sphere_{k}_stiffness"] == (0.0, 1e6)
+        assert ranges["substep"] == (1e-7, math.inf) and ranges["actuation"] == (0.0, 1.0)
+        assert ranges["contact_exponent"] == (1.0, math.inf)
+        assert "u_cmd_1" not in ranges and "theta_x" not in ranges
+
+
+@pytest.mark.parametrize("name, value", [("pulse_1_peak", 20.000001), ("pulse_1_peak", math.inf),
+                                         ("pulse_1_peak", -0.1), ("pulse_1_shape", 2.0), ("pulse_1_shape", math.nan),
+                                         ("obstacle_6_stiffness", 1.5e6), ("sphere_2_radius", -1.0),
+                                         ("sphere_1_damping", -0.3), ("pulse_1_duration", -1e-3)])
+def test_a_value_outside_its_declared_range_is_refused_when_set(raw, name, value):
+    raw.initialize()
+    assert raw.do_step(0.0, 1e-3) == OK
+    before = raw.get(raw.vr[name])
+    assert raw.set(raw.vr[name], value) == ERROR
+    assert raw.logged(f"SetFloat64 {name} = {value:g}: outside its declared range")
+    assert raw.get(raw.vr[name]) == before
+    assert raw.do_step(1e-3, 1e-3) == OK
+
+
+@pytest.mark.parametrize("name, value", [("EI", -1.0), ("T_max", -1e-9), ("actuation", 2.0), ("substep", 1e-8),
+                                         ("friction_mu", -0.5)])
+def test_a_parameter_outside_its_declared_range_is_refused_when_set(raw, name, value):
+    assert raw.set(raw.vr[name], value) == ERROR
+    assert raw.logged(f"SetFloat64 {name} = {value:g}: outside its declared range")
+    raw.initialize()  # the start value stayed
+
+
+def test_the_bounds_themselves_are_inside(raw):
+    ranges = _declared_ranges(find_fmu("Tendril", raw.version))
+    for name in ("pulse_1_peak", "obstacle_1_stiffness", "pulse_1_shape", "actuation"):
+        for bound in ranges[name]:
+            assert raw.set(raw.vr[name], bound) == OK, (name, bound)
 
 
 def test_non_finite_step_arguments_are_errors(raw):
@@ -287,8 +342,8 @@ def test_non_finite_step_arguments_are_errors(raw):
 
 
 def test_refused_steps_change_nothing(tendril_fmu, tendril_fmu2):
-    """A run interleaved with refused steps (too many substeps, a NaN input, a bad shape) is bit-identical to the
-    same run without them."""
+    """A run interleaved with refused steps (too many substeps, a NaN input, a bad shape) and a refused set is
+    bit-identical to the same run without them."""
     for path, version in ((tendril_fmu, 3), (tendril_fmu2, 2)):
         runs = []
         for with_refusals in (False, True):
@@ -304,8 +359,9 @@ def test_refused_steps_change_nothing(tendril_fmu, tendril_fmu2):
                         assert fmu.do_step(n * 1e-3, 11.0) == ERROR
                         fmu.set_named(u_cmd_1=math.nan)
                         assert fmu.do_step(n * 1e-3, 1e-3) == ERROR
-                        fmu.set_named(u_cmd_1=0.0, pulse_1_shape=7.0)
+                        fmu.set_named(u_cmd_1=0.0, pulse_1_shape=0.5)
                         assert fmu.do_step(n * 1e-3, 1e-3) == ERROR
+                        assert fmu.set(fmu.vr["pulse_1_peak"], 1e3) == ERROR
                         fmu.set_named(pulse_1_shape=0.0)
                     assert fmu.do_step(n * 1e-3, 1e-3) == OK
                     rows.append([fmu.get(fmu.vr[name])[1] for name in names])

@@ -321,23 +321,24 @@ class Script:
 def misuse_script(model: str, vrs: dict[str, int]) -> Script:
     s = Script(vrs)
     site_z = 0.931 if model == "Tendril" else 0.0
-    # substep and non-finite parameters, refused at initialisation
-    s.fresh(substep=1e-300)("init", ERROR, log="substep")
-    s.fresh(substep=1e-12)("init", ERROR, log="substep")
-    s.fresh(substep=float("nan"))("init", ERROR, log="substep = nan is not finite")
+    # values outside the declared ranges, refused when set; non-finite parameters, refused at initialisation
+    s.fresh()("set substep 1e-300", ERROR, log="outside its declared range")("set substep 1e-12", ERROR)
+    s("set substep nan", ERROR, log="substep = nan: outside")("init", OK)
     s.fresh(g_z=float("inf"))("init", ERROR, log="g_z = inf is not finite")
     s.fresh(substep=1e-7)("init", OK)("step 0 1e-3", OK)("step 1e-3 0.0100001", ERROR, log="more than the 100000")
     # huge and non-finite steps (the time stays where it was)
     s.fresh()("init", OK)("step 0 1e300", ERROR, log="substeps")("step 0 1e3", ERROR, log="substeps")
     s("step 0 inf", ERROR)("step nan 1e-3", ERROR)("step 0 10", OK)("step 10 1e-300", OK)("get time", OK)
     # non-finite inputs refuse the step and leave the instance usable; a bad pulse shape likewise
-    s.fresh(pulse_1_peak=float("inf"), pulse_1_duration=0.01)("init", OK)
-    s("step 0 1e-3", ERROR, log="input pulse_1_peak = inf is not finite")("set pulse_1_peak 1.0", OK)
+    s.fresh(pulse_1_onset=float("inf"), pulse_1_duration=0.01)("init", OK)
+    s("step 0 1e-3", ERROR, log="input pulse_1_onset = inf is not finite")("set pulse_1_onset 0.0", OK)
+    s("set pulse_1_peak inf", ERROR, log="pulse_1_peak = inf: outside")("set pulse_1_peak 1e308", ERROR)
     s("step 0 1e-3", OK)("set obstacle_1_d nan", OK)("step 1e-3 1e-3", ERROR, log="obstacle_1_d")
-    s("set obstacle_1_d 0", OK)("set pulse_1_shape 2", OK)("step 1e-3 1e-3", ERROR, log="pulse_1_shape = 2")
+    s("set obstacle_1_d 0", OK)("set pulse_1_shape 0.5", OK)("step 1e-3 1e-3", ERROR, log="pulse_1_shape = 0.5")
     s("set pulse_1_duration 0", OK)("step 1e-3 1e-3", OK)
-    # a finite input too large for the state: the run ends in the error state
-    s.fresh(pulse_1_peak=1e308, pulse_1_duration=1.0, pulse_1_shape=1.0)("init", OK)("step 0 1e-3", ERROR, log="non-finite")
+    # a finite start rate too large for the state: the run ends in the error state
+    start_rate = "dtheta_x_start" if model == "Tendril" else "vel_x_start"
+    s.fresh(**{start_rate: 1.7e308})("init", OK)("step 0 1e-3", ERROR, log="non-finite")
     s("step 1e-3 1e-3", ERROR)("save", ERROR)
     # the physics through contacts, friction, both pulse shapes and a sphere around the site (normal at the centre)
     s.fresh(friction_mu=0.4, contact_exponent=1.5, obstacle_1_nx=1.0, obstacle_1_d=0.001, obstacle_1_vy=0.1,

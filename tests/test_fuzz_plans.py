@@ -2,9 +2,10 @@
 mutations: values replaced by wrong types, NaN or infinities, huge, tiny or negative numbers; keys deleted or
 added; lists shortened. Loading gives a plan or one PlanError line naming the file and a key — never anything else;
 a few accepted mutants (shortened to a fraction of a second) run through `harness run` and end with exit 0, 1 or 2,
-never a traceback. The one exit 3 allowed is the FMU's own report that its state became non-finite under inputs it
-took (a 100 N tap on the 12 g Tendril tip does it): DESIGN §4's "NaN state" run outcome, which the loader cannot
-foresee without the FMU declaring the range of its inputs."""
+never a traceback. Values outside the ranges the FMU declares (a 100 N tap, a 1e9 N/m plate) are refused at load.
+The one exit 3 allowed is the FMU's own report that its state became non-finite under inputs inside those ranges
+(a 20 N tap held 50 ms bends the Tendril to its |theta| = 2 pi singularity): DESIGN's "NaN state" run outcome,
+which only the run can show (D-run-28)."""
 from __future__ import annotations
 
 import contextlib

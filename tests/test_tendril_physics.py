@@ -23,6 +23,7 @@ if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
 import tendril_oracle as orc  # noqa: E402
+from harness.plant import FMUError  # noqa: E402
 from tendril_oracle import Inputs, Params, TendrilOracle, U_DIRS  # noqa: E402
 
 H = 1e-3
@@ -716,15 +717,17 @@ def test_sphere_friction_opposes_slip(fmu, mu):
 
 
 def test_sphere_inactive_clear_and_at_its_centre(fmu):
-    """Radius 0 (or negative) disables a slot even with its centre on the tip; a sphere 1 mm clear gives exactly
+    """Radius 0 disables a slot even with its centre on the tip (a negative one is outside the declared range and
+    refused when set); a sphere 1 mm clear gives exactly
     0; a tip exactly at the centre gets a finite force k r (1 + 1.5 alpha delta_dot) along +z (the documented
     fallback normal), and the run stays finite."""
     names = SPHERE_NAMES + THETA
     r0 = fmu.run(CONTACT_PARAMS, None, n_steps=0, names=["tip_x", "tip_y", "tip_z", "tip_vz"], with_initial=True)
     tip, tip_vz = _vector(r0, "tip_", 0), r0["tip_vz"][0]
-    for radius in (0.0, -0.1):
-        r = fmu.run(CONTACT_PARAMS, sphere_inputs(1, tip, radius), n_steps=1, names=names, with_initial=True)
-        assert np.all(r["sphere_1_force"] == 0.0) and np.all(r["site_1_contact"] == 0.0)
+    r = fmu.run(CONTACT_PARAMS, sphere_inputs(1, tip, 0.0), n_steps=1, names=names, with_initial=True)
+    assert np.all(r["sphere_1_force"] == 0.0) and np.all(r["site_1_contact"] == 0.0)
+    with pytest.raises(FMUError, match="sphere_1_radius = -0.1: outside its declared range"):
+        fmu.run(CONTACT_PARAMS, sphere_inputs(1, tip, -0.1), n_steps=1, names=names)
     r = fmu.run(CONTACT_PARAMS, sphere_inputs(2, tip + np.array([0.0, 0.0, 0.051]), 0.05), n_steps=1, names=names,
                 h=1e-8)
     assert [r[k][-1] for k in ("sphere_2_force", "F_contact_x", "F_contact_y", "F_contact_z", "site_1_contact")] \

@@ -230,6 +230,12 @@ Status instance_set_float64(Instance *instance, const unsigned *vrs, size_t n, c
                          model_variables[vrs[i]].name, refusal);
             return STATUS_ERROR;
         }
+        const VariableRange *range = &model_ranges[vrs[i]];
+        if (range->declared && !(values[i] >= range->min && values[i] <= range->max)) {
+            instance_log(instance, STATUS_ERROR, "logStatusError", "SetFloat64 %s = %g: outside its declared range "
+                         "[%g, %g]", model_variables[vrs[i]].name, values[i], range->min, range->max);
+            return STATUS_ERROR;
+        }
     }
     for (size_t i = 0; i < n; i++) instance->state.values[vrs[i]] = values[i];
     if (instance->state.mode & (MODE_INSTANTIATED | MODE_INITIALIZATION)) instance->outputs_stale = 1;

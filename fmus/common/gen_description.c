@@ -1,6 +1,7 @@
 /* Build-time tool: writes modelDescription.xml (FMI 2.0 or 3.0) and, for FMI 3.0, buildDescription.xml from the
  * model's variables table, so both descriptions come from the one table the FMU itself is compiled from.
  * usage: gen_description <2|3> <fmu staging dir> <source file>... (writes modelDescription.xml and sources/buildDescription.xml) */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -86,14 +87,24 @@ static void write_common_attributes(FILE *out, size_t vr) {
     fputs("\"", out);
 }
 
-/* The shortest decimal that reads back as the same double. */
-static void write_start(FILE *out, double value) {
+/* ` attribute="value"`, in the shortest decimal that reads back as the same double. */
+static void write_number(FILE *out, const char *attribute, double value) {
     char text[32];
     for (int digits = 6; digits <= 17; digits++) {
         snprintf(text, sizeof text, "%.*g", digits, value);
         if (strtod(text, NULL) == value) break;
     }
-    fprintf(out, " start=\"%s\"", text);
+    fprintf(out, " %s=\"%s\"", attribute, text);
+}
+
+static void write_start(FILE *out, double value) { write_number(out, "start", value); }
+
+/* min and max where the model declares them; an infinite bound is no bound, so it is left out. */
+static void write_range(FILE *out, size_t vr) {
+    const VariableRange *range = &model_ranges[vr];
+    if (!range->declared) return;
+    if (isfinite(range->min)) write_number(out, "min", range->min);
+    if (isfinite(range->max)) write_number(out, "max", range->max);
 }
 
 static int has_start(const VariableInfo *info) {
@@ -108,6 +119,7 @@ static void write_variables_fmi3(FILE *out) {
         write_common_attributes(out, vr);
         if (has_unit(info)) fprintf(out, " unit=\"%s\"", info->unit);
         if (has_start(info)) write_start(out, info->start);
+        write_range(out, vr);
         fputs("/>\n", out);
     }
     fputs("  </ModelVariables>\n", out);
@@ -122,6 +134,7 @@ static void write_variables_fmi2(FILE *out) {
         fputs(">\n      <Real", out);
         if (has_unit(info)) fprintf(out, " unit=\"%s\"", info->unit);
         if (has_start(info)) write_start(out, info->start);
+        write_range(out, vr);
         fputs("/>\n    </ScalarVariable>\n", out);
     }
     fputs("  </ModelVariables>\n", out);

@@ -25,6 +25,14 @@ typedef enum { VR_time = 0, MODEL_VARIABLES(MODEL_VR_ENTRY) N_VARIABLES } ValueR
 
 extern const VariableInfo model_variables[N_VARIABLES];
 
+/* A variable's declared range (the model's MODEL_RANGES rows; FMI min/max, inclusive); `declared` is 0 for the rest. */
+typedef struct {
+    int declared;
+    double min, max;
+} VariableRange;
+
+extern const VariableRange model_ranges[N_VARIABLES];
+
 /* Every model has a `substep` parameter: the layer's RK4 step loop reads it. */
 enum { LAYER_VR_SUBSTEP = VR_substep };
 

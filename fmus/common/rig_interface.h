@@ -7,6 +7,8 @@
 #ifndef RIG_INTERFACE_H
 #define RIG_INTERFACE_H
 
+#include <math.h> /* INFINITY, in the range tables */
+
 /* Half-space slot k: {n.x < d} moving with velocity v; n = 0 leaves the slot unused. */
 #define OBSTACLE_VARIABLES(X, k) \
     X(obstacle_##k##_nx, INPUT, CONTINUOUS, "1", 0.0, "obstacle " #k " unit normal into free space, x (0 vector = slot unused)") \
@@ -83,6 +85,23 @@
     X(contact_exponent, PARAMETER, FIXED, "1", 1.0, "Hunt-Crossley exponent n") \
     X(friction_mu, PARAMETER, FIXED, "1", 0.0, "Coulomb friction coefficient at the contact sites (0 = frictionless)") \
     X(friction_v_eps, PARAMETER, FIXED, "m/s", 1e-3, "friction regularisation velocity")
+
+/* Declared ranges, RANGE(name, min, max), inclusive, of the interface inputs that have one (FMI min/max: the layer
+ * refuses a value outside, the rig refuses a plan that scripts one). The bounds that are a model's own it defines
+ * before including this header: MODEL_MAX_PULSE_PEAK [N] and MODEL_MAX_CONTACT_STIFFNESS [N/m]. */
+#define PULSE_RANGES(RANGE, j) \
+    RANGE(pulse_##j##_duration, 0.0, INFINITY) RANGE(pulse_##j##_peak, 0.0, MODEL_MAX_PULSE_PEAK) \
+    RANGE(pulse_##j##_shape, 0.0, 1.0)
+#define OBSTACLE_RANGES(RANGE, k) \
+    RANGE(obstacle_##k##_stiffness, 0.0, MODEL_MAX_CONTACT_STIFFNESS) RANGE(obstacle_##k##_damping, 0.0, INFINITY)
+#define SPHERE_RANGES(RANGE, k) \
+    RANGE(sphere_##k##_radius, 0.0, INFINITY) RANGE(sphere_##k##_stiffness, 0.0, MODEL_MAX_CONTACT_STIFFNESS) \
+    RANGE(sphere_##k##_damping, 0.0, INFINITY)
+#define OBSTACLE_SLOT_RANGES(RANGE) \
+    RIG_REPEAT(N_OBSTACLES, OBSTACLE_RANGES, RANGE) RIG_REPEAT(N_SPHERES, SPHERE_RANGES, RANGE)
+/* The shared contact law's parameter ranges. */
+#define CONTACT_LAW_RANGES(RANGE) \
+    RANGE(contact_exponent, 1.0, INFINITY) RANGE(friction_mu, 0.0, INFINITY) RANGE(friction_v_eps, 0.0, INFINITY)
 
 /* RIG_REPEAT(n, M, X): M(X, 1) M(X, 2) ... M(X, n), for an integer literal n (or a macro for one) from 0 to 16. */
 #define RIG_REPEAT(n, M, X) RIG_REPEAT_(n, M, X)

@@ -15,6 +15,20 @@
 #define N_OBSTACLES 6
 #define N_SPHERES 2
 
+/* The Tendril's own input bounds (rig_interface.h's range rows). A tap is a tap: paper 1's are 0.18-0.77 N, and
+ * the tendons hold about 2.4 N at the tip at T_max; a 20 N, 10 ms pulse still keeps the bend clear of the model's
+ * singularity at |theta| = 2 pi (MODELS.md §2), which stronger or longer pulses reach. The stiffest material of
+ * fixtures/materials.toml (aluminium, 1e6 N/m) keeps h*omega < 1 on the 12 g tip at the default substep. */
+#define MODEL_MAX_PULSE_PEAK 20.0
+#define MODEL_MAX_CONTACT_STIFFNESS 1.0e6
+
+/* RANGE(name, min, max): the declared ranges (FMI min/max, inclusive); strict bounds (s > 0) are model_prepare's. */
+#define MODEL_RANGES(RANGE) \
+    RANGE(s, 0.0, INFINITY) RANGE(m_tip, 0.0, INFINITY) RANGE(m_rod, 0.0, INFINITY) RANGE(R, 0.0, INFINITY) \
+    RANGE(EI, 0.0, INFINITY) RANGE(k_t, 0.0, INFINITY) RANGE(c_t, 0.0, INFINITY) RANGE(T0, 0.0, INFINITY) \
+    RANGE(B, 0.0, INFINITY) RANGE(tau_m, 0.0, INFINITY) RANGE(T_max, 0.0, INFINITY) RANGE(actuation, 0.0, 1.0) \
+    RANGE(substep, 1e-7, INFINITY) CONTACT_LAW_RANGES(RANGE) PULSE_RANGES(RANGE, 1) OBSTACLE_SLOT_RANGES(RANGE)
+
 /* X(name, causality, variability, unit, start, description) */
 #define MODEL_VARIABLES(X) \
     X(s, PARAMETER, FIXED, "m", 0.931, "section length (inextensible)") \

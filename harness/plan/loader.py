@@ -21,7 +21,8 @@ from buscontract.goals import GoalError, goal_messages
 from harness import rigbus
 from harness.bus.faults import BUS_FAULT_KINDS
 from harness.bus.mapping import MappingError, load_mapping
-from harness.environment import pulse_site, slots_needed
+from harness.environment import obstacle_models, pulse_site, slots_needed
+from harness.obstacles.plate import PlateImpact
 from harness.metrics import TIMING_PREFIX, MetricSources, available_metrics
 from harness.plan.fields import key_text
 from harness.plan.loaded import LoadedPlan
@@ -175,11 +176,12 @@ def check_plan(plan: Plan, source: str, golden_must_exist: bool = True) -> tuple
     if len(robot.sites) != interface.sites:
         fail("plan.plant", f"{robot.source}: sites names {len(robot.sites)} contact site(s), the {fmu.name} FMU has "
                            f"{interface.sites}")
-    _check_params(plan, variables, fail)
+    _check_params(plan, variables, fmu.stem, fail)
     _check_memory(plan, variables, channels, robot, fail)
     _check_operator(plan, robot, fail)
     _check_impacts(plan, robot, interface, fail)
     _check_obstacles(plan, robot, interface, fail)
+    _check_input_ranges(plan, robot, variables, fmu.stem, fail)
     _check_faults(plan, robot, channels, {m.name for m in database.messages}, fail)
     sources = MetricSources(tuple(detector_ids(robot.contract)), detector_traits(robot.contract),
                             frozenset(m.name for m in database.messages), plan.dut.node != "none",
@@ -191,13 +193,39 @@ def check_plan(plan: Plan, source: str, golden_must_exist: bool = True) -> tuple
     return robot, interface
 
 
-def _check_params(plan: Plan, variables: dict, fail) -> None:
-    for name in plan.plant.params:
+def _check_params(plan: Plan, variables: dict, fmu: str, fail) -> None:
+    for name, value in plan.plant.params.items():
         spec = variables.get(name)
         if spec is None:
             fail(f"plant.params.{name}", "the plant FMU has no such parameter")
         if spec.causality != "parameter":
             fail(f"plant.params.{name}", f"is an {spec.causality}, not a parameter (the rig drives inputs)")
+        _within(spec, value, f"plant.params.{name}", fmu, fail)
+
+
+def _within(spec, value: float, key: str, fmu: str, fail) -> None:
+    if spec.outside(value):
+        fail(key, f"{value:g} is outside the range {spec.range_text()} that the {fmu} FMU declares for {spec.name}")
+
+
+def _check_input_ranges(plan: Plan, robot: Robot, variables: dict, fmu: str, fail) -> None:
+    """What the plan scripts into the plant's inputs (pulses, obstacle constants) against the ranges the FMU declares
+    for them: a force or stiffness the model cannot integrate is refused here, not found mid-run."""
+    for i, impact in enumerate(plan.impact):
+        if impact.kind == "pulse":
+            site = pulse_site(impact, robot)
+            _within(variables[f"pulse_{site}_peak"], impact.peak_force, f"impact[{i}].peak_force", fmu, fail)
+            _within(variables[f"pulse_{site}_duration"], impact.duration, f"impact[{i}].duration", fmu, fail)
+    keys = [f"obstacle[{i}]" for i in range(len(plan.obstacle))]
+    keys += [f"impact[{i}]" for i, impact in enumerate(plan.impact) if isinstance(impact, PlateImpact)]
+    for key, model in zip(keys, obstacle_models(plan)):
+        needs = type(model).needs(model.spec)
+        named = getattr(model.spec, "material", None) is not None
+        for prefix, used in (("obstacle", needs.half_spaces), ("sphere", needs.spheres)):
+            if used:
+                for field in ("stiffness", "damping"):
+                    _within(variables[f"{prefix}_1_{field}"], getattr(model, field),
+                            f"{key}.{'material' if named else field}", fmu, fail)
 
 
 def _check_plant(fmu: Path, params: dict[str, float], step: float, fail) -> None:

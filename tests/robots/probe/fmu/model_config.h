@@ -16,6 +16,15 @@
 #define N_OBSTACLES 2
 #define N_SPHERES 1
 
+/* The probe's input bounds (rig_interface.h's range rows): wide, it is a test robot. */
+#define MODEL_MAX_PULSE_PEAK 1.0e4
+#define MODEL_MAX_CONTACT_STIFFNESS 1.0e7
+
+/* RANGE(name, min, max): the declared ranges (FMI min/max, inclusive). */
+#define MODEL_RANGES(RANGE) \
+    RANGE(m, 0.0, INFINITY) RANGE(k, 0.0, INFINITY) RANGE(c, 0.0, INFINITY) RANGE(substep, 1e-7, INFINITY) \
+    CONTACT_LAW_RANGES(RANGE) PULSE_RANGES(RANGE, 1) OBSTACLE_SLOT_RANGES(RANGE)
+
 /* X(name, causality, variability, unit, start, description) */
 #define MODEL_VARIABLES(X) \
     X(m, PARAMETER, FIXED, "kg", 0.2, "mass") \
