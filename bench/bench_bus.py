@@ -74,7 +74,37 @@ def tendril_traffic(exact: bool, steps: int = 10_000) -> tuple[float, float, flo
     return frames / elapsed, node_time / steps * 1e6, peak
 
 
+def wire_lengths(lengths_of, frames: list[tuple[int, bytes, bool]], fd: bool) -> float:
+    """Exact frame lengths per second (stuff bits counted, CRC computed): the arithmetic alone."""
+    started = time.perf_counter()
+    if fd:
+        for can_id, data, extended in frames:
+            lengths_of(can_id, data, extended, True)
+    else:
+        for can_id, data, extended in frames:
+            lengths_of(can_id, data, extended)
+    return len(frames) / (time.perf_counter() - started)
+
+
+def wire_figures() -> None:
+    """The compiled exact lengths (buscontract._wire) against the Python reference (buscontract.frame_bits)."""
+    from buscontract import _wire, frame_bits
+
+    rng = random.Random(2)
+    classic = [(rng.randrange(0x800), rng.randbytes(8), False) for _ in range(FRAMES)]
+    fd = [(rng.randrange(0x800), rng.randbytes(64), False) for _ in range(FRAMES // 10)]
+    print("exact frame lengths alone (stuffing and CRC), random payloads, one core")
+    for label, frames, is_fd, width in (("classic 8 bytes", classic, False, 8), ("FD 64 bytes", fd, True, 64)):
+        reference = max(wire_lengths(frame_bits.fd_frame_bits if is_fd else frame_bits.classic_frame_bits, frames,
+                                     is_fd) for _ in range(REPEATS))
+        compiled = max(wire_lengths(_wire.fd_frame_bits if is_fd else _wire.classic_frame_bits, frames, is_fd)
+                       for _ in range(REPEATS))
+        print(f"  {label:16s} Python {reference:>11,.0f} frames/s   compiled {compiled:>11,.0f} frames/s   "
+              f"= {compiled / reference:5.1f}x")
+
+
 def main() -> None:
+    wire_figures()
     print(f"lockstep bus, {FRAMES} random 8-byte frames (ceiling of a real 1 Mbit/s bus: "
           f"{REAL_BUS_FRAMES_PER_S:,.0f} frames/s)")
     for exact in (True, False):

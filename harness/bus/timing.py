@@ -1,12 +1,13 @@
 """Wire time of a python-can message at a bus's bitrates: exact (stuff bits counted for the actual payload, CRC
-computed) or the worst-case formula as a fast mode — the arithmetic itself lives in buscontract.frame_bits."""
+computed) or the worst-case formula as a fast mode. The exact lengths are the compiled buscontract._wire's, held
+bit for bit to buscontract.frame_bits, which stays the readable reference (tests/test_wire_compiled.py)."""
 from __future__ import annotations
 
 from functools import lru_cache
 
 import can
 
-from buscontract import frame_bits
+from buscontract import _wire, frame_bits
 
 INTERMISSION_BITS = 3
 CACHE_LIMIT = 4096  # frames whose lengths are remembered (repeated payloads: commands, heartbeats, SYNC)
@@ -32,14 +33,18 @@ class FrameTiming:
         data = bytes(message.data)
         extended = message.is_extended_id
         if message.is_fd:
-            bits = frame_bits.fd_frame_bits(message.arbitration_id, data, extended, message.bitrate_switch) \
-                if self.exact else self._worst_fd(len(data), extended)
+            if self.exact:
+                nominal, data_phase = _wire.fd_frame_bits(message.arbitration_id, data, extended,
+                                                          message.bitrate_switch)
+            else:
+                worst = self._worst_fd(len(data), extended)
+                nominal, data_phase = worst.nominal, worst.data
             if message.bitrate_switch:
-                return bits.nominal, bits.data
-            return bits.total, 0
+                return nominal, data_phase
+            return nominal + data_phase, 0
         if message.is_remote_frame:
             data = b""
-        bits = frame_bits.classic_frame_bits(message.arbitration_id, data, extended) if self.exact \
+        bits = _wire.classic_frame_bits(message.arbitration_id, data, extended) if self.exact \
             else self._worst_classic(len(data), extended)
         return bits, 0
 

@@ -1,0 +1,10 @@
+"""The compiled parts, built by every install (`pip install -e .`, `./dev`): setuptools builds them with the
+compiler and flags this Python was built with. The rest of the configuration is in pyproject.toml."""
+from setuptools import Extension, setup
+
+STRICT = ["-Wall", "-Wextra", "-Werror", "-std=c11", "-O2", "-ffp-contract=off"]
+
+setup(ext_modules=[
+    Extension("buscontract._wire", sources=["buscontract/wire/module.c", "buscontract/wire/wire.c"],
+              include_dirs=["buscontract/wire"], extra_compile_args=STRICT),
+])
