@@ -5,6 +5,7 @@ from setuptools import Extension, setup
 STRICT = ["-Wall", "-Wextra", "-Werror", "-std=c11", "-O2", "-ffp-contract=off"]
 
 setup(ext_modules=[
-    Extension("buscontract._wire", sources=["buscontract/wire/module.c", "buscontract/wire/wire.c"],
+    Extension("buscontract._wire", sources=["buscontract/wire/module.c", "buscontract/wire/wire.c",
+                                                    "buscontract/wire/codec.c", "buscontract/wire/codec_type.c"],
               include_dirs=["buscontract/wire"], extra_compile_args=STRICT),
 ])

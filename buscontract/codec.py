@@ -1,5 +1,8 @@
-"""Codecs compiled from the DBC: for each message a `MessageCodec` whose encode/decode are Python functions generated
-from the message's layout (shifts, masks, scale and offset as literals), giving the same bytes and values as cantools."""
+"""Codecs compiled from the DBC: for each message a `MessageCodec` giving the same bytes and values as cantools. Its
+encode/decode are the compiled `buscontract._wire.Codec` (buscontract/wire/codec.c); the Python functions generated
+here from the message's layout (shifts, masks, scale and offset as literals) are the readable reference it is held
+to (tests/test_codec_compiled.py) and the path it defers to for whatever it does not take on itself: every error,
+value-table entries outside the range, values that are neither floats nor ints below 2^53."""
 
 from __future__ import annotations
 
@@ -14,6 +17,7 @@ import can
 from cantools.database.can import Database, Message, Signal
 from cantools.database.conversion import BaseConversion, IdentityConversion, LinearIntegerConversion
 
+from buscontract import _wire
 from buscontract.contract import dbc_attribute, load_database
 
 Number = int | float
@@ -210,6 +214,16 @@ def _clamp_limits(field: SignalLayout) -> tuple[float, float]:
     return low, high
 
 
+_CONVERSIONS = {"identity": 0, "integer": 1, "linear": 2}
+
+
+def _compiled_row(field: SignalLayout, strict: bool) -> tuple:
+    """The signal as buscontract/wire/codec.h's SignalSpec: where it sits, its conversion and its encode window."""
+    low, high = _strict_limits(field) if strict else _clamp_limits(field)
+    return (field.space == "big", field.is_signed, field.shift, field.length, field.is_float, not strict,
+            _CONVERSIONS[field.conversion], float(field.scale), float(field.offset), float(low), float(high))
+
+
 def _literal(value: float) -> str:
     return {math.inf: "_inf", -math.inf: "-_inf"}.get(value, repr(value))
 
@@ -258,7 +272,7 @@ def _encode_raw_source(fields: Sequence[SignalLayout], length: int) -> str:
             lines.append(f"        if not ({field.raw_min} <= r{i} <= {field.raw_max}): _bad_raw({i}, r{i})")
     lines += [f"        return {_pack_expression(fields, names, length)}",
               "    except CodecError:", "        raise",
-              "    except (TypeError, ValueError, OverflowError) as error:",
+              "    except (TypeError, ValueError, OverflowError, AttributeError) as error:",  # a float has no to_bytes
               "        raise _invalid(raws, error, True) from None"]
     return "\n".join(lines) + "\n"
 
@@ -316,10 +330,21 @@ class MessageCodec:
         ))
         namespace = self._namespace()
         exec(compile(self.source, f"<codec {self.name}>", "exec"), namespace)
-        self.encode: Callable[[Sequence[Number]], bytes] = namespace["encode"]
-        self.encode_raw: Callable[[Sequence[Number]], bytes] = namespace["encode_raw"]
-        self.decode: Callable[[bytes], tuple[Number, ...]] = namespace["decode"]
-        self.decode_raw: Callable[[bytes], tuple[Number, ...]] = namespace["decode_raw"]
+        #: the generated Python: the reference, and where the compiled codec defers
+        self.reference: tuple[Callable, ...] = tuple(namespace[f] for f in ("encode", "encode_raw", "decode",
+                                                                             "decode_raw"))
+        self.compiled_rows: tuple[tuple, ...] = tuple(_compiled_row(f, strict) for f in self.layouts)
+        self.compiled = self.compiled_codec()
+        self.encode: Callable[[Sequence[Number]], bytes] = self.compiled.encode
+        self.encode_raw: Callable[[Sequence[Number]], bytes] = self.compiled.encode_raw
+        self.decode: Callable[[bytes], tuple[Number, ...]] = self.compiled.decode
+        self.decode_raw: Callable[[bytes], tuple[Number, ...]] = self.compiled.decode_raw
+
+    def compiled_codec(self, counter_index: int = -1, crc_index: int = -1, crc_byte: int = -1,
+                       data_id_register: int = 0) -> "_wire.Codec":
+        """The compiled codec of this message, with an E2E counter and checksum where given (buscontract.e2e)."""
+        return _wire.Codec(self.length, self.compiled_rows, self.reference, counter_index, crc_index, crc_byte,
+                           data_id_register)
 
     def frame(self, data: bytes) -> can.Message:
         """A python-can frame of this message carrying `data`, with the DBC's id format, FD and BRS flags."""

@@ -128,14 +128,26 @@ class E2ESender:
         managed = {i for i in (self.layout.counter_index, self.layout.crc_index) if i is not None}
         self.data_signals: tuple[str, ...] = tuple(n for i, n in enumerate(codec.signal_names) if i not in managed)
         self._managed = sorted(managed)
+        self._compiled = compiled_e2e(codec, self.layout).protected_encode
 
     def encode(self, values: Sequence[float]) -> bytes:
         """One frame from the data signals' physical values (in codec order, counter and checksum left out)."""
-        return protect(self.layout, self.codec.encode(self._with_managed(values)))
+        values, counter = list(values), self.counter   # as reference_encode: list() first, then the counter moves
+        self.counter = (counter + 1) % COUNTER_MODULO
+        return self._compiled(values, counter, False)
 
     def encode_raw(self, raws: Sequence[int | float]) -> bytes:
         """The same from raw values (e.g. a signal's not-available value on dropout)."""
-        return protect(self.layout, self.codec.encode_raw(self._with_managed(raws)))
+        raws, counter = list(raws), self.counter
+        self.counter = (counter + 1) % COUNTER_MODULO
+        return self._compiled(raws, counter, True)
+
+    def reference_encode(self, values: Sequence[float]) -> bytes:
+        """`encode` in Python, through the reference codec: what the compiled path is held to."""
+        return protect(self.layout, self.codec.reference[0](self._with_managed(values)))
+
+    def reference_encode_raw(self, raws: Sequence[int | float]) -> bytes:
+        return protect(self.layout, self.codec.reference[1](self._with_managed(raws)))
 
     def _with_managed(self, values: Sequence) -> list:
         """The values with the next counter and a checksum placeholder inserted; advances the counter."""
@@ -144,6 +156,14 @@ class E2ESender:
             full.insert(index, self.counter if index == self.layout.counter_index else 0)
         self.counter = next_counter(self.counter)
         return full
+
+
+def compiled_e2e(codec: MessageCodec, layout: E2ELayout) -> object:
+    """The message's compiled codec with its counter and checksum: one call encodes a protected frame
+    (`protected_encode`) or checks one (`check`)."""
+    index = (lambda i: -1 if i is None else i)
+    return codec.compiled_codec(index(layout.counter_index), index(layout.crc_index), index(layout.crc_byte),
+                                layout.data_id_register)
 
 
 class FrameStatus(enum.Enum):
@@ -184,11 +204,21 @@ class E2EChecker:
         self.codec = codec
         self.layout = e2e_layout(codec.message)
         self.last_counter: int | None = None
+        self._check = compiled_e2e(codec, self.layout).check
 
     def reset(self) -> None:
         self.last_counter = None
 
     def check(self, data: bytes) -> FrameCheck:
+        status, counter = self._check(data)   # length, checksum and counter in one compiled call
+        if status:
+            return _CORRUPTED if status == 1 else _WRONG_LENGTH
+        if counter < 0:
+            return _OK
+        return self._counted(counter)
+
+    def reference_check(self, data: bytes) -> FrameCheck:
+        """`check` in Python: what the compiled path is held to (it moves the same counter state)."""
         layout = self.layout
         if len(data) != layout.length:
             return _WRONG_LENGTH
@@ -196,7 +226,9 @@ class E2EChecker:
             return _CORRUPTED
         if layout.counter_index is None:
             return _OK
-        counter = int(self.codec.decode_raw(data)[layout.counter_index])
+        return self._counted(int(self.codec.reference[3](data)[layout.counter_index]))
+
+    def _counted(self, counter: int) -> FrameCheck:
         previous, self.last_counter = self.last_counter, counter
         if previous is None:
             return _OK_AT[counter]

@@ -1,7 +1,9 @@
-/* buscontract._wire: the compiled frame lengths of wire.c for Python (the lockstep bus's exact frame timing). */
+/* buscontract._wire: the compiled frame lengths of wire.c (the lockstep bus's exact frame timing) and the Codec
+ * type of codec_type.c, for Python. */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
+#include "codec_type.h"
 #include "wire.h"
 
 /* An "O&" converter: a non-negative int (OverflowError when negative, TypeError when not an int). */
@@ -55,10 +57,12 @@ static PyMethodDef methods[] = {
 };
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "buscontract._wire",
-                                    "Exact CAN frame lengths, compiled (wire.c).", -1, methods,
+                                    "Exact CAN frame lengths (wire.c) and message codecs with E2E (codec.c), compiled.", -1, methods,
                                     NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__wire(void) {
     wire_init();
-    return PyModule_Create(&module);
+    PyObject *created = PyModule_Create(&module);
+    if (created && add_codec_type(created) < 0) Py_CLEAR(created);
+    return created;
 }

@@ -1,0 +1,47 @@
+/* A DBC message's signals packed into and read out of a payload, and its E2E checksum (CRC-8/AUTOSAR over data id
+ * and payload), in plain C: the compiled form of buscontract/codec.py's generated functions and buscontract/e2e.py,
+ * which stay the readable reference the C is held to. Values are doubles; whatever the C does not take on exactly
+ * as the reference would (an error, a value it cannot represent) it reports, and the caller defers to the
+ * reference. */
+#ifndef BUSCONTRACT_CODEC_H
+#define BUSCONTRACT_CODEC_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+typedef enum { CONVERSION_IDENTITY, CONVERSION_INTEGER, CONVERSION_LINEAR } Conversion;
+
+typedef struct {
+    int big_space;      /* bits counted in int.from_bytes(data, "big") instead of "little" */
+    int shift, length;  /* bit position in that space, width 1..64 */
+    int is_signed, is_float;
+    Conversion conversion;
+    double scale, offset;
+    double low, high;   /* encode window: strict (range with cantools' tolerance) or clamp limits */
+    int clamp;          /* 0: outside [low, high] defers (the reference raises, or takes a value-table entry) */
+} SignalSpec;
+
+/* Why the C left a call to the reference (CODEC_OK when it did not). */
+typedef enum { CODEC_OK, CODEC_DEFER } CodecOutcome;
+
+/* Encode physical values (one per signal) into payload[length]. */
+CodecOutcome codec_encode(const SignalSpec *signals, size_t count, size_t length, const double *values,
+                          uint8_t *payload);
+
+/* Encode raw values (ints as doubles exact to 2^53, floats' values for float signals). */
+CodecOutcome codec_encode_raw(const SignalSpec *signals, size_t count, size_t length, const double *raws,
+                              uint8_t *payload);
+
+/* A signal's raw bits from a payload of `length` bytes (sign not applied). */
+uint64_t codec_raw_bits(const SignalSpec *signal, const uint8_t *payload, size_t length);
+
+/* The raw value as a signed integer (two's complement applied for signed signals). */
+int64_t codec_signed_raw(const SignalSpec *signal, uint64_t bits);
+
+/* CRC-8/AUTOSAR register after `data` (no final XOR); the table is built on first use. */
+uint8_t crc8_register(uint8_t reg, const uint8_t *data, size_t length);
+
+/* The checksum a frame should carry: over the data id's register, the payload without byte crc_byte. */
+uint8_t e2e_checksum(uint8_t data_id_register, const uint8_t *payload, size_t length, size_t crc_byte);
+
+#endif
