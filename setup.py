@@ -6,6 +6,10 @@ STRICT = ["-Wall", "-Wextra", "-Werror", "-std=c11", "-O2", "-ffp-contract=off"]
 
 setup(ext_modules=[
     Extension("buscontract._wire", sources=["buscontract/wire/module.c", "buscontract/wire/wire.c",
-                                                    "buscontract/wire/codec.c", "buscontract/wire/codec_type.c"],
+                                            "buscontract/wire/codec.c", "buscontract/wire/codec_type.c"],
               include_dirs=["buscontract/wire"], extra_compile_args=STRICT),
+    Extension("harness._blf", sources=["harness/kernel/blfmodule.c", "harness/kernel/blf.c"],
+              include_dirs=["harness/kernel"], extra_compile_args=STRICT, libraries=["z"]),
+    Extension("harness._kernel", sources=["harness/kernel/kernelmodule.c", "harness/kernel/plant_step.c"],
+              include_dirs=["harness/kernel"], extra_compile_args=STRICT),
 ])

@@ -103,8 +103,60 @@ def wire_figures() -> None:
               f"= {compiled / reference:5.1f}x")
 
 
+def blf_writes(write_all, path: str) -> float:
+    """Frames per second from the first write to the closed file (containers deflated, header rewritten)."""
+    started = time.perf_counter()
+    write_all(path)
+    return FRAMES / (time.perf_counter() - started)
+
+
+def blf_figures() -> None:
+    """python-can's BLFWriter against the compiled one (harness._blf, the same bytes) on the rig's 1 kHz clock."""
+    import tempfile
+    from pathlib import Path
+
+    from harness import _blf
+    from harness.bus.vtime import timestamp_of
+
+    rng = random.Random(3)
+    messages = [can.Message(timestamp=timestamp_of(n * 333_333), arbitration_id=0x200 + n % 5, data=rng.randbytes(8),
+                            is_extended_id=False, channel=1, check=False) for n in range(FRAMES)]
+    rows = [(m.timestamp, m.arbitration_id, 0, 8, bytes(m.data), 1) for m in messages]
+
+    def python_can(path):
+        writer = can.BLFWriter(path)
+        for message in messages:
+            writer.on_message_received(message)
+        writer.stop()
+
+    def compiled_messages(path):
+        with _blf.BlfWriter(path) as writer:
+            for message in messages:
+                writer.write_message(message)
+
+    def compiled_fields(path):
+        with _blf.BlfWriter(path) as writer:
+            write = writer.write
+            for row in rows:
+                write(*row)
+
+    def compiled_many(path):
+        with _blf.BlfWriter(path) as writer:
+            writer.write_many(rows)
+
+    with tempfile.TemporaryDirectory() as directory:
+        path = str(Path(directory) / "bench.blf")
+        reference = max(blf_writes(python_can, path) for _ in range(REPEATS))
+        print(f"BLF log, {FRAMES} 8-byte frames to a closed file (python-can BLFWriter {reference:>9,.0f} frames/s)")
+        for label, write_all in (("write_message(msg)", compiled_messages), ("write(*fields)", compiled_fields),
+                                 ("write_many(tuples)", compiled_many)):
+            rate = max(blf_writes(write_all, path) for _ in range(REPEATS))
+            print(f"  compiled {label:20s} {rate:>11,.0f} frames/s   = {rate / reference:5.1f}x python-can")
+
+
 def main() -> None:
     wire_figures()
+    blf_figures()
     print(f"lockstep bus, {FRAMES} random 8-byte frames (ceiling of a real 1 Mbit/s bus: "
           f"{REAL_BUS_FRAMES_PER_S:,.0f} frames/s)")
     for exact in (True, False):

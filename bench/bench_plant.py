@@ -25,15 +25,21 @@ def _plant(version: int) -> Plant:
     return plant
 
 
-def wrapper_us(version: int) -> float:
+def wrapper_us(version: int, compiled: bool = True) -> float:
+    """harness.plant's Binding: its compiled step (one C call), or its ctypes reference_step (three calls)."""
     with _plant(version) as plant:
         binding = plant.bind(INPUTS, plant.names("output"))
         inputs = binding.inputs
+        step = binding.step if compiled else binding.reference_step
         started = time.perf_counter()
         for n in range(STEPS):
             inputs[0] = 1e-4
-            binding.step(n * H, H)
+            step(n * H, H)
         return (time.perf_counter() - started) / STEPS * 1e6
+
+
+def reference_us(version: int) -> float:
+    return wrapper_us(version, compiled=False)
 
 
 def bare_us(version: int) -> float:
@@ -85,11 +91,13 @@ def main() -> None:
     fmus.ensure_built()
     print(f"Tendril FMU, 1 ms communication step, {len(INPUTS)} inputs written, all outputs read; "
           f"best of {REPEATS} x {STEPS} steps")
-    print(f"{'FMI':>4} {'harness.plant':>14} {'bare ctypes':>12} {'C model':>9} {'wrapper/bare':>13} {'step/model':>11}")
+    print(f"{'FMI':>4} {'harness.plant':>14} {'ctypes ref.':>12} {'bare ctypes':>12} {'C model':>9} "
+          f"{'wrapper/bare':>13} {'step/model':>11}")
     for version in (3, 2):
-        wrapped, bare, model = best(wrapper_us, version), best(bare_us, version), best(model_us, version)
-        print(f"{version:>4} {wrapped:>11.2f} us {bare:>9.2f} us {model:>6.2f} us {wrapped / bare:>12.2f}x "
-              f"{wrapped / model:>10.1f}x")
+        wrapped, reference = best(wrapper_us, version), best(reference_us, version)
+        bare, model = best(bare_us, version), best(model_us, version)
+        print(f"{version:>4} {wrapped:>11.2f} us {reference:>9.2f} us {bare:>9.2f} us {model:>6.2f} us "
+              f"{wrapped / bare:>12.2f}x {wrapped / model:>10.1f}x")
     print("targets: wrapper <= 1.5x bare; whole step <= 10 us")
 
 

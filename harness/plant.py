@@ -21,6 +21,8 @@ from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
 from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
 from fmpy import calloc, free
 
+from harness import _kernel
+
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_FMU_DIR = PROJECT_ROOT / "build" / "fmus"
@@ -126,6 +128,14 @@ class Binding:
         for i, name in enumerate(self.input_names):
             self.inputs[i] = plant.get(name)
         self.refresh_outputs()
+        api = plant._api
+        address = (lambda function: ctypes.cast(function, ctypes.c_void_p).value)
+        self._compiled = _kernel.PlantStep(
+            api.fmi_version, address(api.set), address(api.do_step), address(api.get),
+            ctypes.addressof(self._in_vrs), ctypes.addressof(self.inputs), self._n_in,
+            ctypes.addressof(self._out_vrs), ctypes.addressof(self.outputs), self._n_out,
+            (plant._api, self._in_vrs, self.inputs, self._out_vrs, self.outputs)).step
+        self._stage_names = (api.set_name, api.do_step_name, api.get_name)
 
     def refresh_outputs(self) -> None:
         """Read the outputs as they are now (e.g. right after initialisation, before the first step)."""
@@ -136,7 +146,18 @@ class Binding:
             self.plant._raise(api.get_name, status, self.plant.time)
 
     def step(self, t: float, h: float) -> None:
-        """Write the inputs, advance the plant from t by h, read the outputs."""
+        """Write the inputs, advance the plant from t by h, read the outputs: one compiled call through the FMU's
+        function pointers (harness/kernel/plant_step.c); `reference_step` is the same in ctypes."""
+        plant = self.plant
+        status, stage = self._compiled(plant._instance, t, h)
+        if status > 1:
+            if stage == 2:
+                plant.time = t + h
+            plant._raise(self._stage_names[stage], status, t + h if stage == 2 else t)
+        plant.time = t + h
+
+    def reference_step(self, t: float, h: float) -> None:
+        """`step` in ctypes: three calls (the path the compiled step is held to)."""
         plant = self.plant
         api = plant._api
         instance = plant._instance

@@ -1,5 +1,7 @@
 """Recording every frame with its virtual timestamp (BLF by default; ASC and candump `.log` on request) and replaying
-a log onto a bus at its original timing. A signal never cuts a write: each is held whole (harness.interrupts)."""
+a log onto a bus at its original timing. A signal never cuts a write: each is held whole (harness.interrupts).
+BLF is written by the compiled harness._blf (the bytes python-can's BLFWriter writes, ~3x faster; no fallback:
+an install without it is an ImportError); ASC and candump by python-can."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,6 +9,7 @@ from typing import Iterator
 
 import can
 
+from harness import _blf
 from harness.bus.vtime import virtual_ns_of
 from harness.interrupts import INTERRUPTS
 
@@ -30,7 +33,10 @@ class Recorder(can.Listener):
         self.frames = 0
         INTERRUPTS.hold += 1            # the file header: a signal meanwhile waits for the first frame's write
         try:
-            self._writer = can.Logger(str(self.path))
+            if self.path.suffix == ".blf":
+                self._writer = _blf.BlfWriter(str(self.path))     # python-can's listener methods, in C
+            else:
+                self._writer = can.Logger(str(self.path))
         finally:
             INTERRUPTS.hold -= 1
 
