@@ -11,7 +11,6 @@ from pathlib import Path
 from harness import fmus
 from harness.plan.loader import load_plan
 from harness.runner import Run, RunOptions, WhenBuilt
-from harness.plant import Plant, find_fmu
 
 PLAN = Path(__file__).resolve().parents[1] / "test_plans" / "tendril" / "static-taps-reference.toml"
 DURATION = 60.0
@@ -24,14 +23,12 @@ def sixty_second_plan(folder: Path) -> Path:
     return path
 
 
-def bare_fmu_step_us(steps: int = 20_000) -> float:
-    with Plant(find_fmu("Tendril")) as plant:
-        plant.initialize()
-        binding = plant.bind([], plant.names("output"))
-        started = time.perf_counter()
-        for n in range(steps):
-            binding.step(n * 1e-3, 1e-3)
-        return (time.perf_counter() - started) / steps * 1e6
+def bare_fmu_step_us() -> float:
+    """The yardstick of issue 11: a bare ctypes loop over the same FMU (9 inputs set, doStep, every output read),
+    bench_plant.py's, best of its repeats, measured in this run."""
+    from bench_plant import bare_us, best
+
+    return best(bare_us, 3)
 
 
 class Budget:

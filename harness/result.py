@@ -37,7 +37,7 @@ class Result:
     seed: int
     measurements: list[Measurement]
     events: list[dict]
-    timing: dict[str, float]
+    timing: dict[str, Any]            # wall-clock figures and `path` (harness.step_path)
     provenance: dict[str, Any]
     artifacts: dict[str, str] = field(default_factory=dict)
     tags: list[str] = field(default_factory=list)

@@ -35,6 +35,7 @@ from harness.plan.schema import Plan
 from harness.plant import FMUError, Plant, find_fmu
 from harness.rigbus import BusLost, DutConflict, DutError, DutTimeout, ExternalRig, LockstepRig
 from harness.sensors.chain import SensorChain, SensorFault
+from harness.step_path import step_path
 from harness.traces import DIAG_MESSAGE, TraceRecorder, diag_message_signals
 
 NS_PER_S = 1_000_000_000
@@ -67,7 +68,7 @@ class RunRecord:
     bus: dict[str, float]
     safety: dict[str, float]          # the rig's safety monitor and what the DUT reported of its own checks
     dut_info: dict[str, Any]
-    timing: dict[str, float]
+    timing: dict[str, Any]            # wall-clock figures, and `path`: where each part of the step ran
     artifacts: dict[str, str] = field(default_factory=dict)
 
 
@@ -336,7 +337,9 @@ class Run:
         timing = {"wall_time": wall, "simulated_time": simulated,
                   "realtime_factor": simulated / wall if wall > 0 else math.nan,
                   "step_p50": float(np.percentile(step_times[:steps_done], 50)) if steps_done else math.nan,
-                  "step_p99": float(np.percentile(step_times[:steps_done], 99)) if steps_done else math.nan}
+                  "step_p99": float(np.percentile(step_times[:steps_done], 99)) if steps_done else math.nan,
+                  "path": step_path(lockstep=self.dut_mode != "external", exact_stuffing=self.plan.plan.exact_stuffing,
+                                    log_format=self.options.log_format if self.artifact_dir is not None else None)}
         artifacts = {}
         if self.artifact_dir is not None and traces:
             from harness.traces import write_table

@@ -1,9 +1,11 @@
-"""`harness run` and `harness golden update` as the README uses them: a candump `.log` for `cantools decode`, and a
-copied plan whose relative golden trace is written beside the copy, never over the project's fixture."""
+"""`harness run` and `harness golden update` as the README uses them: a candump `.log` for `cantools decode` (and
+`timing.path` saying where each part of the step ran), and a copied plan whose relative golden trace is written
+beside the copy, never over the project's fixture."""
 from __future__ import annotations
 
 import hashlib
 import io
+import json
 from contextlib import redirect_stdout
 from pathlib import Path
 
@@ -33,6 +35,19 @@ def test_log_format_log_writes_a_candump_log_that_cantools_decodes(tmp_path):
                 decoded.append(database.decode_message(entry.frame_id, entry.data, decode_choices=False))
     syncs = [d for d in decoded if "SyncCounter" in d]
     assert len(syncs) == 4000 and syncs[1]["SyncCounter"] == 1
+    # where each part of the step ran says why the log was not written compiled
+    path = json.loads((folder / "result.json").read_text())["timing"]["path"]
+    assert path["can_log"] == "python: python-can writes the log format (only BLF is compiled)"
+    assert path["plant_step"] == path["codec_e2e"] == path["frame_lengths"] == "compiled"
+    assert path["lockstep_bus"].startswith("python: not compiled yet")
+    assert "timing.path" not in (folder / "report.html").read_text() and "can_log" in (folder / "report.html").read_text()
+
+
+def test_a_blf_run_says_its_log_was_written_compiled(tmp_path):
+    result = run_plan(load_plan(PLANS / "static-taps-reference.toml"), RunOptions(out_dir=str(tmp_path)))
+    assert result.timing["path"]["can_log"] == "compiled"
+    assert set(result.timing["path"]) == {"plant_step", "codec_e2e", "frame_lengths", "can_log", "lockstep_bus",
+                                          "plant_nodes", "sensor_chain", "traces", "dut"}
 
 
 def test_golden_update_of_a_copied_plan_writes_beside_the_copy(tmp_path, capsys):

@@ -110,6 +110,8 @@ def _fmt(value: Any) -> str:
         return "—"
     if isinstance(value, float):
         return f"{value:.6g}"
+    if isinstance(value, dict):  # e.g. timing.path: a table inside the cell
+        return _dict_table(value)
     return html.escape(str(value))
 
 

@@ -1,0 +1,31 @@
+"""Where each part of a rig step ran: compiled (harness._kernel, harness._blf, buscontract._wire) or in Python, and
+why, for result.json's `timing.path`. A part that has no compiled form says so with its reason: a run never
+switches between the two silently (issue 11)."""
+from __future__ import annotations
+
+COMPILED = "compiled"
+NOT_YET = "python: not compiled yet (issue 11's step kernel)"
+
+
+def step_path(*, lockstep: bool, exact_stuffing: bool, log_format: str | None) -> dict[str, str]:
+    """The path of every part of a step for a run with this bus (`lockstep` False: an external bus), this stuffing
+    mode and this CAN log (None: no log written)."""
+    if log_format is None:
+        log = "none: the run writes no CAN log"
+    elif log_format == "blf":
+        log = COMPILED
+    else:
+        log = f"python: python-can writes the {log_format} format (only BLF is compiled)"
+    frame_lengths = (COMPILED if exact_stuffing else "python: the worst-case formula, cached per length") \
+        if lockstep else "none: an external bus has its own timing"
+    return {
+        "plant_step": COMPILED,
+        "codec_e2e": COMPILED,
+        "frame_lengths": frame_lengths,
+        "can_log": log,
+        "lockstep_bus": NOT_YET if lockstep else "none: frames go to an external bus",
+        "plant_nodes": NOT_YET,
+        "sensor_chain": NOT_YET,
+        "traces": NOT_YET,
+        "dut": "python: the DUT is the plan's node (or its own process)",
+    }
