@@ -10,6 +10,8 @@ setup(ext_modules=[
               include_dirs=["buscontract/wire"], extra_compile_args=STRICT),
     Extension("harness._blf", sources=["harness/kernel/blfmodule.c", "harness/kernel/blf.c"],
               include_dirs=["harness/kernel"], extra_compile_args=STRICT, libraries=["z"]),
-    Extension("harness._kernel", sources=["harness/kernel/kernelmodule.c", "harness/kernel/plant_step.c"],
-              include_dirs=["harness/kernel"], extra_compile_args=STRICT),
+    Extension("harness._kernel", sources=["harness/kernel/kernelmodule.c", "harness/kernel/plant_step.c",
+                                          "harness/kernel/bus_type.c", "harness/kernel/bus.c", "harness/kernel/blf.c",
+                                          "buscontract/wire/wire.c"],
+              include_dirs=["harness/kernel", "buscontract/wire"], extra_compile_args=STRICT, libraries=["z"]),
 ])

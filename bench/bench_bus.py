@@ -19,11 +19,11 @@ REPEATS = 3  # best of: the machine is shared
 REAL_BUS_FRAMES_PER_S = 1e6 / 111   # 8-byte frames at 1 Mbit/s without stuffing: the physical ceiling
 
 
-def random_frames(exact: bool) -> float:
+def random_frames(exact: bool, compiled: bool = False) -> float:
     rng = random.Random(1)
     messages = [can.Message(arbitration_id=0x200 + i % 5, data=rng.randbytes(8), is_extended_id=False, check=False)
                 for i in range(FRAMES)]
-    network = LockstepNetwork(exact_stuffing=exact)
+    network = LockstepNetwork(exact_stuffing=exact, compiled=compiled)
     sender, receiver = network.attach("sender"), network.attach("receiver")
     started = time.perf_counter()
     for i, message in enumerate(messages):
@@ -154,6 +154,27 @@ def blf_figures() -> None:
             print(f"  compiled {label:20s} {rate:>11,.0f} frames/s   = {rate / reference:5.1f}x python-can")
 
 
+def compiled_core_frames() -> float:
+    """Frames/s through the compiled bus alone (harness._kernel.Bus: submit, arbitration, exact stuffing, delivery
+    to one receiver, statistics), fed and drained as tuples: the kernel's figure, without python-can messages."""
+    from harness import _kernel
+
+    rng = random.Random(1)
+    payloads = [rng.randbytes(8) for _ in range(FRAMES)]
+    bus = _kernel.Bus(1e6, 1e6, 10_000_000, 1)
+    sender, receiver = bus.add_node(False), bus.add_node(False)
+    submit, advance, drain = bus.submit, bus.advance, bus.drain
+    started = time.perf_counter()
+    for i, data in enumerate(payloads):
+        if i % 7 == 0:
+            advance(bus.now_ns + 1_000_000)
+            drain(receiver)
+        submit(sender, 0x200 + i % 5, 0, 8, data)
+    advance(bus.now_ns + 1_000_000_000)
+    drain(receiver)
+    return FRAMES / (time.perf_counter() - started)
+
+
 def main() -> None:
     wire_figures()
     blf_figures()
@@ -163,6 +184,12 @@ def main() -> None:
         rate = max(random_frames(exact) for _ in range(REPEATS))
         label = "exact stuffing" if exact else "worst-case (fast mode)"
         print(f"  {label:24s} {rate:>10,.0f} frames/s  = {rate / REAL_BUS_FRAMES_PER_S:5.1f}x a real bus")
+    rate = max(random_frames(True, compiled=True) for _ in range(REPEATS))
+    print(f"  {'compiled, exact stuffing':24s} {rate:>10,.0f} frames/s  = {rate / REAL_BUS_FRAMES_PER_S:5.1f}x a real bus "
+          f"(python-can messages in and out)")
+    rate = max(compiled_core_frames() for _ in range(REPEATS))
+    print(f"  {'compiled core alone':24s} {rate:>10,.0f} frames/s  = {rate / REAL_BUS_FRAMES_PER_S:5.1f}x a real bus "
+          f"(frames as tuples; issue 11's kernel target: >= 1 000 000)")
     print("Tendril 1 kHz traffic (3 sensor frames/ms + motor positions/10 ms + command), 10 s simulated")
     for exact in (True, False):
         rate, node_us, peak = max((tendril_traffic(exact) for _ in range(REPEATS)), key=lambda r: r[0])

@@ -14,7 +14,7 @@ from buscontract.busspec import HUB, open_bus, parse_bus_spec
 from buscontract.sync import ANNOUNCE_PERIOD, DutVersion, SyncConvention
 from harness.bus.direct import DirectChannel
 from harness.bus.faults import BuiltFaults
-from harness.bus.network import LockstepNetwork
+from harness.bus.network import LockstepNetwork, compiled_refusal
 from harness.bus.vtime import timestamp_of
 
 RIG_NODES = ("plant", "operator", "sync")
@@ -47,9 +47,13 @@ class LockstepRig:
     external = False
 
     def __init__(self, bitrate: int, data_bitrate: int | None, exact_stuffing: bool, faults: BuiltFaults,
-                 listeners: list, with_dut: bool):
+                 listeners: list, with_dut: bool, reference_bus: bool = False):
+        #: why the main bus runs the Python model, or None: it runs compiled (harness/kernel/bus.c)
+        self.python_bus_reason = "the run asked for the Python reference" if reference_bus else \
+            compiled_refusal(faults.send, faults.wire, faults.floods, exact_stuffing) or _log_refusal(listeners)
         self.network = LockstepNetwork(bitrate=bitrate, data_bitrate=data_bitrate, exact_stuffing=exact_stuffing,
-                                       send_faults=faults.send, wire_faults=faults.wire, floods=faults.floods)
+                                       send_faults=faults.send, wire_faults=faults.wire, floods=faults.floods,
+                                       compiled=self.python_bus_reason is None)
         self.diag = DirectChannel(channel=2)
         for listener in listeners:
             self.network.listeners.append(listener)
@@ -74,6 +78,16 @@ class LockstepRig:
     def close(self) -> None:
         self.network.close()
         self.diag.close()
+
+
+def _log_refusal(listeners: list) -> str | None:
+    """Why these listeners keep the bus in Python (the compiled bus logs into BLF recorders only), or None."""
+    from harness import _blf
+
+    for listener in listeners:
+        if not isinstance(getattr(listener, "_writer", None), _blf.BlfWriter):
+            return "the CAN log is not BLF (the compiled bus writes BLF only)"
+    return None
 
 
 class _SharedEndpoint(can.BusABC):

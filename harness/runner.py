@@ -52,6 +52,7 @@ class RunOptions:
     baseline: bool = False               # internal: the no-contact baseline run of a plan
     progress: bool = False               # a progress bar on stderr for runs longer than a few seconds
     log_format: str = "blf"              # the CAN log's suffix: blf, log (candump) or asc
+    reference_bus: bool = False          # the lockstep bus in Python even where the compiled one could run
 
 
 @dataclass
@@ -197,7 +198,8 @@ class Run:
             self.bus_faults = faults
             section, bus = self.plan.plan, self.robot.bus
             self.rig = LockstepRig(section.bitrate or bus.bitrate, section.data_bitrate or bus.data_bitrate,
-                                   section.exact_stuffing, faults, listeners, with_dut=self.dut_mode != "none")
+                                   section.exact_stuffing, faults, listeners, with_dut=self.dut_mode != "none",
+                                   reference_bus=self.options.reference_bus)
         buses = self.rig.buses
         self.publisher = SensorPublisher(buses["plant"], self.mapping, self.sensors.channels, self.measured)
         self.receiver = ActuatorReceiver(buses["plant"], self.mapping, parameters, self.binding.input_names,
@@ -339,7 +341,8 @@ class Run:
                   "step_p50": float(np.percentile(step_times[:steps_done], 50)) if steps_done else math.nan,
                   "step_p99": float(np.percentile(step_times[:steps_done], 99)) if steps_done else math.nan,
                   "path": step_path(lockstep=self.dut_mode != "external", exact_stuffing=self.plan.plan.exact_stuffing,
-                                    log_format=self.options.log_format if self.artifact_dir is not None else None)}
+                                    log_format=self.options.log_format if self.artifact_dir is not None else None,
+                                    python_bus_reason=getattr(self.rig, "python_bus_reason", None))}
         artifacts = {}
         if self.artifact_dir is not None and traces:
             from harness.traces import write_table

@@ -7,9 +7,10 @@ COMPILED = "compiled"
 NOT_YET = "python: not compiled yet (issue 11's step kernel)"
 
 
-def step_path(*, lockstep: bool, exact_stuffing: bool, log_format: str | None) -> dict[str, str]:
+def step_path(*, lockstep: bool, exact_stuffing: bool, log_format: str | None,
+              python_bus_reason: str | None = None) -> dict[str, str]:
     """The path of every part of a step for a run with this bus (`lockstep` False: an external bus), this stuffing
-    mode and this CAN log (None: no log written)."""
+    mode, this CAN log (None: no log written) and, for the lockstep bus, why it runs in Python (None: compiled)."""
     if log_format is None:
         log = "none: the run writes no CAN log"
     elif log_format == "blf":
@@ -23,7 +24,8 @@ def step_path(*, lockstep: bool, exact_stuffing: bool, log_format: str | None) -
         "codec_e2e": COMPILED,
         "frame_lengths": frame_lengths,
         "can_log": log,
-        "lockstep_bus": NOT_YET if lockstep else "none: frames go to an external bus",
+        "lockstep_bus": ("none: frames go to an external bus" if not lockstep else
+                         COMPILED if python_bus_reason is None else f"python: {python_bus_reason}"),
         "plant_nodes": NOT_YET,
         "sensor_chain": NOT_YET,
         "traces": NOT_YET,

@@ -8,6 +8,7 @@ import can
 from can import BusState
 
 from harness.bus.confinement import ErrorState
+from harness.bus.deliveries import delivered_message
 
 if TYPE_CHECKING:
     from harness.bus.network import LockstepNetwork
@@ -29,11 +30,19 @@ class LockstepBus(can.BusABC):
             raise can.CanOperationError(f"lockstep:{self._node.name}: transmit queue full, frame 0x{msg.arbitration_id:X} refused")
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        core = self._network._core
+        if core is not None:
+            delivery = core.pop(self._node.index)
+            return (None if delivery is None else delivered_message(delivery, self._network.channel)), False
         rx = self._node.rx
         return (rx.popleft() if rx else None), False
 
     def drain(self) -> list[can.Message]:
         """Every message delivered so far, oldest first (no filtering; the fast path for rig nodes)."""
+        core = self._network._core
+        if core is not None:
+            channel = self._network.channel
+            return [delivered_message(delivery, channel) for delivery in core.drain(self._node.index)]
         rx = self._node.rx
         messages = list(rx)
         rx.clear()

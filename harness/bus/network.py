@@ -5,6 +5,10 @@ Each frame occupies the wire for its real length at the configured bitrate, pend
 gets the same message object (never mutate a received message). Bit errors cost an error frame and a
 retransmission and drive each node's fault confinement (harness.bus.confinement). Bus faults act where they would
 in hardware: on the sender's side before arbitration, or on the wire.
+
+With `compiled=True` a bus without faults runs in C (harness/kernel/bus.c: the same queueing, arbitration, exact
+timing, delivery and statistics, logging straight into a BLF recorder); this Python model is its reference, and
+the only model of faults.
 """
 from __future__ import annotations
 
@@ -14,8 +18,10 @@ from typing import Callable, Iterable, Protocol
 
 import can
 
+from harness import _kernel
 from harness.bus import registry
 from harness.bus.confinement import RECESSIVE_BITS_PER_SEQUENCE, ErrorCounters, ErrorState
+from harness.bus.deliveries import frame_flags
 from harness.bus.stats import BusStatistics
 from harness.bus.timing import FrameTiming
 from harness.bus.vtime import timestamp_of
@@ -76,6 +82,29 @@ class _Node:
     queued: int = 0
     tx_refused: int = 0
     suspended_until_ns: int = 0
+    index: int = -1                        # its node on the compiled bus
+
+
+class CompiledBusError(ValueError):
+    """What the compiled bus does not model (faults, the worst-case stuffing mode, a listener other than a BLF
+    recorder): such a run takes the Python model instead, and says so in `timing.path`."""
+
+
+class _CompiledListeners(list):
+    """A compiled bus's listeners: BLF recorders only, which the bus then writes into from C."""
+
+    def __init__(self, core):
+        super().__init__()
+        self._core = core
+
+    def append(self, listener) -> None:
+        from harness import _blf
+
+        writer = getattr(listener, "_writer", None)
+        if not isinstance(writer, _blf.BlfWriter):
+            raise CompiledBusError(f"the compiled lockstep bus logs into a BLF recorder only, not {listener!r}")
+        self._core.record_to(writer)
+        super().append(listener)
 
 
 class LockstepNetwork:
@@ -92,7 +121,7 @@ class LockstepNetwork:
     def __init__(self, bitrate: int = 1_000_000, data_bitrate: int | None = None, exact_stuffing: bool = True,
                  send_faults: Iterable[SendFault] = (), wire_faults: Iterable[WireFault] = (),
                  floods: Iterable[FloodSource] = (), load_window_ns: int = 10_000_000, channel: int = 1,
-                 name: str | None = None):
+                 name: str | None = None, compiled: bool = False):
         self.timing = FrameTiming(bitrate, data_bitrate, exact=exact_stuffing)
         self.channel = channel  # the channel number frames carry in logs (BLF stores numbers, not names)
         self.now_ns = 0
@@ -102,15 +131,38 @@ class LockstepNetwork:
         self.wire_faults = list(wire_faults)
         self.floods = list(floods)
         self.listeners: list[Callable[[can.Message], None]] = []
-        self.stats = BusStatistics(load_window_ns)
+        self._stats = BusStatistics(load_window_ns)
         self._pending: list[_Pending] = []
         self._healthy = True   # no node has a non-zero error counter: the confinement bookkeeping can be skipped
         self._endpoints: list = []
         self._in_flight: _Attempt | None = None
         self._sequence = 0
+        self._core = None
+        if compiled:
+            why = compiled_refusal(self.send_faults, self.wire_faults, self.floods, exact_stuffing)
+            if why:
+                raise CompiledBusError(f"the compiled lockstep bus: {why}")
+            self._core = _kernel.Bus(float(bitrate), float(self.timing.data_bitrate), load_window_ns, channel)
+            self.listeners = _CompiledListeners(self._core)
         self.name = name
         if name is not None:
             registry.register(name, self)
+
+    @property
+    def compiled(self) -> bool:
+        return self._core is not None
+
+    @property
+    def stats(self) -> BusStatistics:
+        """The run's bus statistics (from the compiled bus, when it runs one)."""
+        if self._core is None:
+            return self._stats
+        frames, last_end, busy, latencies = self._core.statistics()
+        stats = BusStatistics(self._stats.window_ns, frames=frames, last_end_ns=last_end)
+        stats.busy_by_window.update(busy)
+        for arbitration_id, latency in latencies:
+            stats.latencies_ns[arbitration_id].append(latency)
+        return stats
 
     # --- topology ----------------------------------------------------------------------------------------
 
@@ -124,7 +176,9 @@ class LockstepNetwork:
         """A node on the wire, before its endpoint exists (`attach` does both; the riglockstep plugin needs both)."""
         if name in self.nodes:
             raise ValueError(f"lockstep bus: a node named {name!r} is already attached")
-        self.nodes[name] = _Node(name, receive_own_messages)
+        self.nodes[name] = node = _Node(name, receive_own_messages)
+        if self._core is not None:
+            node.index = self._core.add_node(receive_own_messages)
 
     def add_endpoint(self, endpoint):
         """Remember an endpoint so `close` shuts it down; returns it."""
@@ -148,7 +202,11 @@ class LockstepNetwork:
     def detach(self, name: str) -> None:
         node = self.nodes.pop(name, None)
         if node is not None:
-            self._pending = [p for p in self._pending if p.node is not node]
+            # its queued frames go; one already on the wire finishes (the bus is busy until its end)
+            flying = self._in_flight.pending if self._in_flight is not None else None
+            self._pending = [p for p in self._pending if p.node is not node or p is flying]
+            if self._core is not None:
+                self._core.detach(node.index)
 
     def error_state(self, name: str) -> ErrorState:
         return self.nodes[name].counters.state
@@ -158,6 +216,11 @@ class LockstepNetwork:
     def submit(self, name: str, message: can.Message) -> bool:
         """Queue a frame from node `name` at the current virtual time; False if its controller refused it."""
         node = self.nodes[name]
+        if self._core is not None:
+            accepted = self._core.submit(node.index, message.arbitration_id, frame_flags(message), message.dlc,
+                                         message.data)
+            node.tx_refused += not accepted
+            return accepted
         if not self.send_faults:
             return self._enqueue(node, message, self.now_ns)
         offered = [(message, 0)]
@@ -182,6 +245,10 @@ class LockstepNetwork:
     def advance(self, until_ns: int) -> None:
         """Run the bus up to virtual time `until_ns`: every frame whose transmission ends by then is delivered;
         a frame still on the wire stays in flight (its outcome was decided when it started)."""
+        if self._core is not None:
+            self._core.advance(until_ns)
+            self.now_ns, self.bus_free_ns = self._core.now_ns, self._core.bus_free_ns
+            return
         while True:
             if self._in_flight is not None:
                 if self._in_flight.end_ns > until_ns:
@@ -278,7 +345,7 @@ class LockstepNetwork:
             self._frame_ended(end)  # ACK delimiter + EOF + intermission: 11 recessive bits
             self._healthy = all(n.counters.tec == 0 and n.counters.rec == 0 and n.counters.can_transmit
                                 for n in self.nodes.values())
-        self.stats.frame(attempt.start_ns, end, message.arbitration_id, end - pending.enqueued_ns)
+        self._stats.frame(attempt.start_ns, end, message.arbitration_id, end - pending.enqueued_ns)
         for listener in self.listeners:
             listener(delivered)
 
@@ -291,7 +358,7 @@ class LockstepNetwork:
         for other in self.nodes.values():
             if other is not node:
                 other.counters.receive_error(end)
-        self.stats.error_frame(attempt.start_ns, end, pending.message.arbitration_id, node.name)
+        self._stats.error_frame(attempt.start_ns, end, pending.message.arbitration_id, node.name)
         error_frame = can.Message(timestamp=timestamp_of(end), arbitration_id=pending.message.arbitration_id,
                                   is_error_frame=True, is_extended_id=pending.message.is_extended_id,
                                   channel=self.channel, dlc=0, check=False)
@@ -301,7 +368,7 @@ class LockstepNetwork:
             intermission = round(INTERMISSION_BITS * self.timing.bit_ns)
             node.suspended_until_ns = end + intermission + round(SUSPEND_TRANSMISSION_BITS * self.timing.bit_ns)
         if node.counters.state is ErrorState.BUS_OFF:
-            self.stats.bus_off(node.name, end)
+            self._stats.bus_off(node.name, end)
         self._frame_ended(end, exclude=node)
 
     def _remove(self, pending: _Pending) -> None:
@@ -352,11 +419,20 @@ class LockstepNetwork:
     def _recovered(self, node: _Node, t_ns: int) -> None:
         node.counters.recover(t_ns)
         node.suspended_until_ns = max(node.suspended_until_ns, t_ns)
-        self.stats.recovered(node.name, t_ns)
+        self._stats.recovered(node.name, t_ns)
 
     def _recovery_time(self, node: _Node) -> int:
         """When a bus-off node would recover if the bus stayed idle from now."""
         return self.bus_free_ns + round(node.counters.bits_to_recovery() * self.timing.bit_ns)
+
+
+def compiled_refusal(send_faults, wire_faults, floods, exact_stuffing: bool) -> str | None:
+    """Why a bus cannot run compiled, or None."""
+    if send_faults or wire_faults or floods:
+        return "bus faults are modelled in Python only"
+    if not exact_stuffing:
+        return "the worst-case stuffing mode is modelled in Python only"
+    return None
 
 
 def _delayed(frames: list[tuple[can.Message, int]], extra_ns: int) -> list[tuple[can.Message, int]]:

@@ -481,7 +481,16 @@ static PyGetSetDef writer_getset[] = {
     {NULL, NULL, NULL, NULL, NULL},
 };
 
+/* The writer's C struct for the compiled lockstep bus (harness._kernel.Bus.record_to), which writes its frames
+ * into the same file in the same order; the capsule holds no reference: the caller keeps the writer alive. */
+static PyObject *writer_capsule(PyObject *op, PyObject *unused) {
+    (void)unused;
+    WriterObject *self = (WriterObject *)op;
+    return PyCapsule_New(&self->writer, "harness._blf.BlfWriter", NULL);
+}
+
 static PyMethodDef writer_methods[] = {
+    {"capsule", writer_capsule, METH_NOARGS, "capsule() -> the C writer, for harness._kernel.Bus.record_to"},
     {"write", (PyCFunction)(void (*)(void))writer_write, METH_FASTCALL,
      "write(timestamp, arbitration_id, flags, dlc, data, channel=None): one frame; flags of EXTENDED, REMOTE, TX, "
      "FD, BRS, ESI, ERROR; dlc as can.Message.dlc (the byte count for FD); channel as can.Message.channel"},

@@ -1,8 +1,10 @@
 /* harness._kernel: the compiled pieces of the rig's step (issue 11) for Python. So far: PlantStep, one plant step
- * (inputs written, doStep, outputs read) through the FMU's function pointers in one call. */
+ * (inputs written, doStep, outputs read) through the FMU's function pointers in one call, and Bus, the fault-free
+ * lockstep bus (bus_type.c). */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
+#include "bus_type.h"
 #include "plant_step.h"
 
 typedef struct {
@@ -87,6 +89,10 @@ PyMODINIT_FUNC PyInit__kernel(void) {
     Py_INCREF(&PlantStepType);
     if (PyModule_AddObject(created, "PlantStep", (PyObject *)&PlantStepType) < 0) {
         Py_DECREF(&PlantStepType);
+        Py_DECREF(created);
+        return NULL;
+    }
+    if (add_bus_type(created) < 0) {
         Py_DECREF(created);
         return NULL;
     }

@@ -1,0 +1,255 @@
+/* harness._kernel.Bus: the fault-free lockstep bus of bus.c for Python (harness.bus.network in compiled mode). */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include "bus.h"
+#include "bus_type.h"
+
+typedef struct {
+    PyObject_HEAD
+    Bus bus;
+    int ready;
+    PyObject *recorder;   /* the harness._blf.BlfWriter the bus logs into, kept alive */
+} BusObject;
+
+static void bus_dealloc(BusObject *self) {
+    if (self->ready) bus_free(&self->bus);
+    Py_XDECREF(self->recorder);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+/* Bus(bitrate, data_bitrate, window_ns, channel) */
+static int bus_object_init(BusObject *self, PyObject *args, PyObject *kwargs) {
+    (void)kwargs;
+    double bitrate, data_bitrate;
+    long long window_ns;
+    int channel;
+    if (!PyArg_ParseTuple(args, "ddLi", &bitrate, &data_bitrate, &window_ns, &channel)) return -1;
+    if (!(bitrate > 0) || !(data_bitrate > 0) || window_ns <= 0) {
+        PyErr_SetString(PyExc_ValueError, "Bus: bitrates and the load window must be positive");
+        return -1;
+    }
+    if (self->ready) bus_free(&self->bus);
+    bus_init(&self->bus, bitrate, data_bitrate, window_ns, channel);
+    self->ready = 1;
+    return 0;
+}
+
+static int node_index(BusObject *self, PyObject *object, size_t *index) {
+    Py_ssize_t value = PyLong_AsSsize_t(object);
+    if (value == -1 && PyErr_Occurred()) return 0;
+    if (value < 0 || (size_t)value >= self->bus.n_nodes) {
+        PyErr_Format(PyExc_IndexError, "no node %zd on this bus", value);
+        return 0;
+    }
+    *index = (size_t)value;
+    return 1;
+}
+
+static PyObject *bus_add_node_method(BusObject *self, PyObject *receive_own) {
+    long index = bus_add_node(&self->bus, PyObject_IsTrue(receive_own) == 1);
+    return index < 0 ? PyErr_NoMemory() : PyLong_FromLong(index);
+}
+
+static PyObject *bus_detach_method(BusObject *self, PyObject *node) {
+    size_t index;
+    if (!node_index(self, node, &index)) return NULL;
+    bus_detach(&self->bus, index);
+    Py_RETURN_NONE;
+}
+
+/* submit(node, arbitration_id, flags, dlc, data) -> queued (False: the controller is full) */
+static PyObject *bus_submit_method(BusObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 5) {
+        PyErr_SetString(PyExc_TypeError, "submit(node, arbitration_id, flags, dlc, data)");
+        return NULL;
+    }
+    size_t index;
+    if (!node_index(self, args[0], &index)) return NULL;
+    BusFrame frame;
+    frame.id = (uint32_t)PyLong_AsUnsignedLong(args[1]);
+    frame.flags = (unsigned)PyLong_AsUnsignedLong(args[2]);
+    long dlc = PyLong_AsLong(args[3]);
+    if (PyErr_Occurred()) return NULL;
+    Py_buffer data;
+    if (PyObject_GetBuffer(args[4], &data, PyBUF_SIMPLE) < 0) return NULL;
+    int fits = data.len <= 64 && dlc >= 0 && dlc <= 64;
+    if (fits) {
+        frame.length = (uint8_t)data.len;
+        frame.dlc = (uint8_t)dlc;
+        memcpy(frame.data, data.buf, (size_t)data.len);
+    }
+    PyBuffer_Release(&data);
+    if (!fits) {
+        PyErr_SetString(PyExc_ValueError, "a frame carries at most 64 bytes");
+        return NULL;
+    }
+    int queued = bus_submit(&self->bus, index, &frame);
+    if (queued < 0) return PyErr_NoMemory();
+    return PyBool_FromLong(queued);
+}
+
+static PyObject *bus_advance_method(BusObject *self, PyObject *until) {
+    long long until_ns = PyLong_AsLongLong(until);
+    if (until_ns == -1 && PyErr_Occurred()) return NULL;
+    switch (bus_advance(&self->bus, until_ns)) {
+    case BUS_OK: Py_RETURN_NONE;
+    case BUS_ENOMEM: return PyErr_NoMemory();
+    case BUS_EFRAME: PyErr_SetString(PyExc_ValueError, "a queued frame has no length on the wire"); return NULL;
+    case BUS_ELOG: PyErr_SetString(PyExc_OSError, "the CAN log refused a frame (closed, or the disk)"); return NULL;
+    }
+    Py_RETURN_NONE;
+}
+
+static PyObject *delivery_tuple(const Delivery *delivery) {
+    const BusFrame *f = &delivery->frame;
+    return Py_BuildValue("(LkIIy#)", (long long)delivery->end_ns, (unsigned long)f->id, f->flags, (unsigned)f->dlc,
+                         (const char *)f->data, (Py_ssize_t)f->length);
+}
+
+/* drain(node) -> [(end_ns, arbitration_id, flags, dlc, data), ...], oldest first */
+static PyObject *bus_drain_method(BusObject *self, PyObject *node) {
+    size_t index;
+    if (!node_index(self, node, &index)) return NULL;
+    PyObject *list = PyList_New(0);
+    const Delivery *delivery;
+    while (list && (delivery = bus_next(&self->bus, index))) {
+        PyObject *item = delivery_tuple(delivery);
+        if (!item || PyList_Append(list, item) < 0) Py_CLEAR(list);
+        Py_XDECREF(item);
+    }
+    return list;
+}
+
+/* drain_frames(node) -> [(arbitration_id, flags, data), ...], oldest first: the frame-level API's drain */
+static PyObject *bus_drain_frames_method(BusObject *self, PyObject *node) {
+    size_t index;
+    if (!node_index(self, node, &index)) return NULL;
+    PyObject *list = PyList_New(0);
+    const Delivery *delivery;
+    while (list && (delivery = bus_next(&self->bus, index))) {
+        const BusFrame *f = &delivery->frame;
+        PyObject *item = Py_BuildValue("(kIy#)", (unsigned long)f->id, f->flags, (const char *)f->data,
+                                       (Py_ssize_t)f->length);
+        if (!item || PyList_Append(list, item) < 0) Py_CLEAR(list);
+        Py_XDECREF(item);
+    }
+    return list;
+}
+
+/* pop(node) -> the oldest delivery, or None */
+static PyObject *bus_pop_method(BusObject *self, PyObject *node) {
+    size_t index;
+    if (!node_index(self, node, &index)) return NULL;
+    const Delivery *delivery = bus_next(&self->bus, index);
+    if (!delivery) Py_RETURN_NONE;
+    return delivery_tuple(delivery);
+}
+
+/* record_to(writer): every delivered frame also goes to this harness._blf.BlfWriter, in delivery order. */
+static PyObject *bus_record_to_method(BusObject *self, PyObject *writer) {
+    PyObject *capsule = PyObject_CallMethod(writer, "capsule", NULL);
+    if (!capsule) return NULL;
+    BlfWriter *c_writer = PyCapsule_GetPointer(capsule, "harness._blf.BlfWriter");
+    Py_DECREF(capsule);
+    if (!c_writer) return NULL;
+    Py_XSETREF(self->recorder, Py_NewRef(writer));
+    self->bus.recorder = c_writer;
+    Py_RETURN_NONE;
+}
+
+/* statistics() -> (frames, last_end_ns, [(window, busy_ns), ...], [(id, latency_ns), ...]) */
+static PyObject *bus_statistics_method(BusObject *self, PyObject *unused) {
+    (void)unused;
+    const Bus *bus = &self->bus;
+    PyObject *busy = PyList_New(0), *latencies = PyList_New((Py_ssize_t)bus->n_latencies);
+    for (size_t w = 0; busy && w < bus->n_busy; w++) {
+        if (!bus->busy[w]) continue;
+        PyObject *item = Py_BuildValue("(nL)", (Py_ssize_t)w, (long long)bus->busy[w]);
+        if (!item || PyList_Append(busy, item) < 0) Py_CLEAR(busy);
+        Py_XDECREF(item);
+    }
+    for (size_t i = 0; latencies && i < bus->n_latencies; i++) {
+        PyObject *item = Py_BuildValue("(kL)", (unsigned long)bus->latencies[i].id,
+                                       (long long)bus->latencies[i].latency_ns);
+        if (!item) {
+            Py_CLEAR(latencies);
+            break;
+        }
+        PyList_SET_ITEM(latencies, (Py_ssize_t)i, item);
+    }
+    if (!busy || !latencies) {
+        Py_XDECREF(busy);
+        Py_XDECREF(latencies);
+        return NULL;
+    }
+    return Py_BuildValue("(lLNN)", bus->frames, (long long)bus->last_end_ns, busy, latencies);
+}
+
+static PyObject *bus_get_now(BusObject *self, void *closure) {
+    (void)closure;
+    return PyLong_FromLongLong(self->bus.now_ns);
+}
+
+static PyObject *bus_get_free(BusObject *self, void *closure) {
+    (void)closure;
+    return PyLong_FromLongLong(self->bus.bus_free_ns);
+}
+
+static PyObject *bus_exact_ratio(PyObject *module, PyObject *args) {
+    (void)module;
+    long long numerator, divisor;
+    if (!PyArg_ParseTuple(args, "LL", &numerator, &divisor)) return NULL;
+    return PyFloat_FromDouble(exact_ratio(numerator, divisor));
+}
+
+static PyMethodDef bus_methods[] = {
+    {"add_node", (PyCFunction)bus_add_node_method, METH_O, "add_node(receive_own) -> node index"},
+    {"detach", (PyCFunction)bus_detach_method, METH_O, "detach(node): it leaves the bus"},
+    {"submit", (PyCFunction)(void (*)(void))bus_submit_method, METH_FASTCALL,
+     "submit(node, arbitration_id, flags, dlc, data) -> queued"},
+    {"advance", (PyCFunction)bus_advance_method, METH_O, "advance(until_ns)"},
+    {"drain", (PyCFunction)bus_drain_method, METH_O, "drain(node) -> deliveries, oldest first"},
+    {"pop", (PyCFunction)bus_pop_method, METH_O, "pop(node) -> the oldest delivery or None"},
+    {"drain_frames", (PyCFunction)bus_drain_frames_method, METH_O,
+     "drain_frames(node) -> [(arbitration_id, flags, data), ...], oldest first"},
+    {"record_to", (PyCFunction)bus_record_to_method, METH_O, "record_to(harness._blf.BlfWriter)"},
+    {"statistics", (PyCFunction)bus_statistics_method, METH_NOARGS,
+     "statistics() -> (frames, last_end_ns, busy windows, latencies)"},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyGetSetDef bus_getset[] = {
+    {"now_ns", (getter)bus_get_now, NULL, "the bus's virtual time", NULL},
+    {"bus_free_ns", (getter)bus_get_free, NULL, "when the wire is next free", NULL},
+    {NULL, NULL, NULL, NULL, NULL},
+};
+
+static PyTypeObject BusType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "harness._kernel.Bus",
+    .tp_doc = "The fault-free lockstep CAN bus (bus.c).",
+    .tp_basicsize = sizeof(BusObject),
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_new = PyType_GenericNew,
+    .tp_init = (initproc)bus_object_init,
+    .tp_dealloc = (destructor)bus_dealloc,
+    .tp_methods = bus_methods,
+    .tp_getset = bus_getset,
+};
+
+static PyMethodDef module_functions[] = {
+    {"exact_ratio", bus_exact_ratio, METH_VARARGS,
+     "exact_ratio(n, d) -> n / d rounded once to a double, as Python's int / int (the log's timestamps)"},
+    {NULL, NULL, 0, NULL},
+};
+
+int add_bus_type(PyObject *module) {
+    if (PyType_Ready(&BusType) < 0 || PyModule_AddFunctions(module, module_functions) < 0) return -1;
+    Py_INCREF(&BusType);
+    if (PyModule_AddObject(module, "Bus", (PyObject *)&BusType) < 0) {
+        Py_DECREF(&BusType);
+        return -1;
+    }
+    return 0;
+}
