@@ -7,6 +7,7 @@ import can
 
 from buscontract.codec import codecs_for
 from buscontract.e2e import E2ESender
+from buscontract.frames import codec_flags, frame_io
 from buscontract.goals import GoalMessage, goal_messages
 from harness.plan.schema import OperatorSection
 
@@ -16,6 +17,7 @@ NS_PER_S = 1_000_000_000
 class OperatorNode:
     def __init__(self, bus: can.BusABC, contract: str, goal: OperatorSection):
         self.bus = bus
+        self._send_frame, _ = frame_io(bus)
         self.goal = goal
         self.goals = goal_messages(contract)
         codecs = codecs_for(contract)
@@ -39,7 +41,8 @@ class OperatorNode:
         return sender.encode(tuple(physical[name] for name in sender.data_signals))
 
     def _send(self, goal: str, data: bytes) -> None:
-        self.bus.send(self._senders[goal].codec.frame(data))
+        codec = self._senders[goal].codec
+        self._send_frame(codec.frame_id, data, codec_flags(codec))
 
     def step(self, now_ns: int) -> None:
         if now_ns == 0 and self.goal.enable and "enable" in self._frames:

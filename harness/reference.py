@@ -12,9 +12,10 @@ import can
 from buscontract.codec import CodecError, codecs_for
 from buscontract.contract import ContractError
 from buscontract.e2e import E2EChecker, E2ESender
-from buscontract.events import ContactEvent, EventEncoder, detector_ids
 from buscontract.dutprocess import run_dut_process
-from buscontract.sync import Heartbeat, SyncConvention, receive_all
+from buscontract.events import ContactEvent, EventEncoder, detector_ids
+from buscontract.frames import ERROR, codec_flags, frame_io
+from buscontract.sync import Heartbeat, SyncConvention
 
 MODES = ("level", "deviation", "rate")
 #: What the node must be told about the robot: its contract (a buscontract key: a packaged name or a .dbc path),
@@ -36,6 +37,7 @@ class ThresholdNode:
     def __init__(self, bus: can.BusABC, diag: can.BusABC | None = None, preset: str | None = None,
                  config: dict[str, Any] | None = None):
         self.bus = bus
+        self._send_frame, self._drain_frames = frame_io(bus)   # the frame-level API, or adapters over python-can
         self.config = {**DEFAULTS, **(config or {})}
         unknown = set(self.config) - set(DEFAULTS) - set(REQUIRED)
         if unknown:
@@ -72,7 +74,7 @@ class ThresholdNode:
         except (CodecError, TypeError, ValueError) as error:
             raise ConfigError(f"ThresholdNode: config.command = {cfg['command']!r}: {error}") from None
         self.events = EventEncoder(cfg["contract"])
-        self.frames = {codec.frame_id: codec for codec in codecs.values()}     # each frame goes out as its DBC says
+        self.flags = {codec.frame_id: codec_flags(codec) for codec in codecs.values()}   # as its DBC says
         self.sync = SyncConvention.for_robot(cfg["contract"])
         self.last_sync = None
         self.first: float | None = None
@@ -82,25 +84,24 @@ class ThresholdNode:
         self.rejected = 0
 
     def step(self, now_ns: int) -> None:
-        for message in receive_all(self.bus):
-            self._receive(message)
+        for arbitration_id, flags, data in self._drain_frames():
+            if not flags & ERROR:
+                self._receive(arbitration_id, data)
         self._send(self.command.codec.frame_id,
                    self.command.encode(self.config["command"]))
         if self.last_sync is not None:
             heartbeat = Heartbeat(self.last_sync.counter, ready=True, enabled=True)
             self._send(self.sync.heartbeat.frame_id, self.sync.encode_heartbeat(heartbeat))
 
-    def _receive(self, message: can.Message) -> None:
-        if message.is_error_frame:
-            return
-        if message.arbitration_id == self.sync.sync.frame_id:
-            self.last_sync = self.sync.decode_sync(bytes(message.data))
-        elif message.arbitration_id == self.codec.frame_id:
-            check = self.checker.check(bytes(message.data))
+    def _receive(self, arbitration_id: int, data: bytes) -> None:
+        if arbitration_id == self.sync.sync.frame_id:
+            self.last_sync = self.sync.decode_sync(data)
+        elif arbitration_id == self.codec.frame_id:
+            check = self.checker.check(data)
             if not check.usable:
                 self.rejected += 1
                 return
-            value = float(self.codec.decode(bytes(message.data))[self.signal_index])
+            value = float(self.codec.decode(data)[self.signal_index])
             if not math.isnan(value) and self.last_sync is not None:
                 self._detect(self.last_sync.time_ns, value)
 
@@ -124,7 +125,7 @@ class ThresholdNode:
                 self._send(frame_id, data)
 
     def _send(self, frame_id: int, data: bytes) -> None:
-        self.bus.send(self.frames[frame_id].frame(data))
+        self._send_frame(frame_id, data, self.flags[frame_id])
 
 
 def _contract(config: dict[str, Any]) -> str:

@@ -11,6 +11,7 @@ from typing import Callable
 import can
 
 from buscontract.busspec import HUB, open_bus, parse_bus_spec
+from buscontract.frames import Frame, FrameEndpoint, message_frame
 from buscontract.sync import ANNOUNCE_PERIOD, DutVersion, SyncConvention
 from harness.bus.direct import DirectChannel
 from harness.bus.faults import BuiltFaults
@@ -68,9 +69,9 @@ class LockstepRig:
         self.network.advance(t_ns)
         self.diag.now_ns = t_ns
 
-    def observed(self) -> list[can.Message]:
-        """Every frame the monitor saw since the last call (main bus, then diag)."""
-        return self.monitor.drain() + self.diag_monitor.drain()
+    def observed_frames(self) -> tuple[list[Frame], list[Frame]]:
+        """Every frame the monitor saw since the last call: (main bus, diag channel)."""
+        return self.monitor.drain_frames(), self.diag_monitor.drain_frames()
 
     def wait_for_heartbeat(self, counter: int, t_ns: int) -> None:
         """In process the DUT steps in the runner's own thread: nothing to wait for."""
@@ -90,7 +91,7 @@ def _log_refusal(listeners: list) -> str | None:
     return None
 
 
-class _SharedEndpoint(can.BusABC):
+class _SharedEndpoint(FrameEndpoint, can.BusABC):
     """One rig node's view of the shared external connection: sends go out (and into the log at virtual time);
     receives come from the demultiplexer."""
 
@@ -248,9 +249,11 @@ class ExternalRig:
             if message is not None:
                 self._route(message)
 
-    def observed(self) -> list[can.Message]:
+    def observed_frames(self) -> tuple[list[Frame], list[Frame]]:
+        """Every frame routed since the last call: (main bus, diag channel = channel 2)."""
         observed, self._observed = self._observed, []
-        return observed
+        return ([message_frame(m) for m in observed if m.channel != 2],
+                [message_frame(m) for m in observed if m.channel == 2])
 
     def close(self) -> None:
         self.connection.shutdown()

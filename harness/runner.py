@@ -19,6 +19,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from buscontract.frames import ERROR, codec_flags, frame_io
 from buscontract.codec import codecs_for
 from buscontract.busspec import BusOpenError, parse_bus_spec
 from buscontract.contract import load_database
@@ -207,6 +208,9 @@ class Run:
         self.operator = OperatorNode(buses["operator"], self.contract, self.plan.operator)
         self.sync_convention = SyncConvention.for_robot(self.contract)
         self.sync = SyncSender(self.sync_convention)
+        sync_codec = self.sync_convention.sync
+        self._send_sync, _ = frame_io(buses["sync"])
+        self._sync_id, self._sync_flags = sync_codec.frame_id, codec_flags(sync_codec)
         diag = diag_message_signals(self.contract)
         self.diag_codec = codecs_for(self.contract, diag=True).get(DIAG_MESSAGE) if diag else None
         self.diag_row = [math.nan] * len(diag)
@@ -294,7 +298,7 @@ class Run:
         # over a hub or a real interface send order is delivery order, so SYNC closes the step's frames and a DUT
         # process stepping on it sees step n's frames in step n, as the in-process DUT does
         sync, sync_frame = self.sync.frame(t_ns)
-        rig.buses["sync"].send(self.sync_convention.sync.frame(sync_frame))
+        self._send_sync(self._sync_id, sync_frame, self._sync_flags)
         rig.advance(t_ns + self.phase_ns)
         if self.dut is not None:
             self.dut.step(t_ns + self.phase_ns)
@@ -309,13 +313,17 @@ class Run:
 
     def _observe(self) -> None:
         diag_id = self.diag_codec.frame_id if self.diag_codec is not None else None
-        for message in self.rig.observed():
-            if message.is_error_frame:
+        main, diag = self.rig.observed_frames()
+        for arbitration_id, flags, data in main:
+            if not flags & ERROR:
+                self.events.feed(arbitration_id, data)
+        for arbitration_id, flags, data in diag:
+            if flags & ERROR:
                 continue
-            if message.channel == 2 and message.arbitration_id == diag_id:
-                self.diag_row = list(self.diag_codec.decode(bytes(message.data)))
+            if arbitration_id == diag_id:
+                self.diag_row = list(self.diag_codec.decode(data))
             else:
-                self.events.feed(message.arbitration_id, bytes(message.data))
+                self.events.feed(arbitration_id, data)
 
     def _record_row(self, n: int, t_ns: int, diag: bool) -> None:
         self.traces.record(n, t_ns / NS_PER_S, self.binding.outputs, self.measured, self.diag_row if diag else None)

@@ -340,7 +340,10 @@ def test_memory_of_clients_that_left_is_given_back(hub_process):
             after.append(hub.rss_mib())
     finally:
         sender.close()
-    assert after[-1] <= after[0] + 8, (baseline, after)     # repeated waves do not ratchet it up
+    # Repeated waves do not ratchet it up: a wave that kept its clients' buffers would add >= 40 MiB (the flood
+    # above); the slack is the idle check's 16 MiB, since where within it a trimmed heap lands varies from wave to
+    # wave (a measured 44.7 then 59.1 MiB on a loaded host, both idle by the check above).
+    assert after[-1] <= after[0] + 16, (baseline, after)
     assert hub.stop() == 0
 
 

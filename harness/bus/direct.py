@@ -7,6 +7,8 @@ from typing import Callable
 
 import can
 
+from buscontract.frames import FrameEndpoint
+
 from harness.bus.vtime import timestamp_of
 
 
@@ -38,7 +40,7 @@ class DirectChannel:
             endpoint.shutdown()
 
 
-class DirectEndpoint(can.BusABC):
+class DirectEndpoint(FrameEndpoint, can.BusABC):
     def __init__(self, name: str, channel: DirectChannel):
         self._channel = channel
         self.rx: deque[can.Message] = deque()

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 import can
 from can import BusState
 
+from buscontract.frames import Frame, FrameEndpoint, message_frame
 from harness.bus.confinement import ErrorState
 from harness.bus.deliveries import delivered_message
 
@@ -16,7 +17,7 @@ if TYPE_CHECKING:
 _STATES = {ErrorState.ACTIVE: BusState.ACTIVE, ErrorState.PASSIVE: BusState.PASSIVE, ErrorState.BUS_OFF: BusState.ERROR}
 
 
-class LockstepBus(can.BusABC):
+class LockstepBus(FrameEndpoint, can.BusABC):
     """One node's view of a LockstepNetwork. Received messages are shared with other receivers: do not mutate."""
 
     def __init__(self, channel: str, network: "LockstepNetwork", **kwargs):
@@ -47,6 +48,19 @@ class LockstepBus(can.BusABC):
         messages = list(rx)
         rx.clear()
         return messages
+
+    def send_frame(self, arbitration_id: int, data: bytes, flags: int = 0) -> None:
+        """Queue one frame (buscontract.frames): on the compiled bus no can.Message is made."""
+        if not self._network.submit_frame(self._node.name, arbitration_id, flags, data):
+            raise can.CanOperationError(f"lockstep:{self._node.name}: transmit queue full, frame "
+                                        f"0x{arbitration_id:X} refused")
+
+    def drain_frames(self) -> list[Frame]:
+        """Every frame delivered so far as (arbitration_id, flags, data), oldest first."""
+        core = self._network._core
+        if core is not None:
+            return core.drain_frames(self._node.index)
+        return [message_frame(message) for message in self.drain()]
 
     @property
     def state(self) -> BusState:

@@ -21,7 +21,7 @@ import can
 from harness import _kernel
 from harness.bus import registry
 from harness.bus.confinement import RECESSIVE_BITS_PER_SEQUENCE, ErrorCounters, ErrorState
-from harness.bus.deliveries import frame_flags
+from buscontract.frames import frame_flags, frame_message
 from harness.bus.stats import BusStatistics
 from harness.bus.timing import FrameTiming
 from harness.bus.vtime import timestamp_of
@@ -229,6 +229,16 @@ class LockstepNetwork:
         accepted = True
         for msg, delay in offered:
             accepted &= self._enqueue(node, msg, self.now_ns + delay)
+        return accepted
+
+    def submit_frame(self, name: str, arbitration_id: int, flags: int, data: bytes) -> bool:
+        """`submit` of a frame given as id, flags (buscontract.frames) and payload; no can.Message on the compiled
+        bus."""
+        if self._core is None:
+            return self.submit(name, frame_message(arbitration_id, data, flags))
+        node = self.nodes[name]
+        accepted = self._core.submit(node.index, arbitration_id, flags, len(data), data)
+        node.tx_refused += not accepted
         return accepted
 
     def _enqueue(self, node: _Node, message: can.Message, ready_ns: int) -> bool:

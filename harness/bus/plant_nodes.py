@@ -14,6 +14,7 @@ import can
 from buscontract.codec import MessageCodec, codecs_for
 from buscontract.contract import dbc_attribute
 from buscontract.e2e import E2EChecker, E2ESender, FrameStatus
+from buscontract.frames import ERROR, REMOTE, codec_flags, frame_io
 from harness.bus.mapping import MappingError, MessageMapping, SignalMapping
 
 log = logging.getLogger(__name__)
@@ -45,6 +46,7 @@ class _Published:
     cycle_ns: int
     offset_ns: int
     arbitration_id: int
+    flags: int
 
 
 class SensorPublisher:
@@ -53,6 +55,7 @@ class SensorPublisher:
 
     def __init__(self, bus: can.BusABC, mapping: SignalMapping, channels: Sequence[str], values: Sequence[float]):
         self.bus = bus
+        self._send_frame, _ = frame_io(bus)
         self.values = values
         codecs = codecs_for(mapping.contract)
         self._messages = []
@@ -60,7 +63,8 @@ class SensorPublisher:
             codec = codecs[message.message]
             cycle, offset = _cycle_ns(codec)
             sources = _indices(list(message.signals.values()), channels, f"{mapping.source}: {message.message}")
-            self._messages.append(_Published(codec, E2ESender(codec), sources, cycle, offset, codec.frame_id))
+            self._messages.append(_Published(codec, E2ESender(codec), sources, cycle, offset, codec.frame_id,
+                                             codec_flags(codec)))
         self.sent = Counter()
 
     def step(self, now_ns: int) -> None:
@@ -70,7 +74,7 @@ class SensorPublisher:
                 continue
             physical = [values[i] for i in published.sources]
             data = _encode(published, physical)
-            self.bus.send(published.codec.frame(data))
+            self._send_frame(published.arbitration_id, data, published.flags)
             self.sent[published.codec.name] += 1
 
 
@@ -113,6 +117,7 @@ class ActuatorReceiver:
                  input_names: Sequence[str], inputs: MutableSequence[float],
                  output_names: Sequence[str], outputs: Sequence[float]):
         self.bus = bus
+        _, self._drain_frames = frame_io(bus)
         self.inputs = inputs
         self.outputs = outputs
         codecs = codecs_for(mapping.contract)
@@ -146,21 +151,12 @@ class ActuatorReceiver:
         return any(input_name in a.codec.signal_names for a in self._accepted.values())
 
     def step(self, now_ns: int) -> None:
-        for message in self._drain():
-            accepted = self._accepted.get(message.arbitration_id)
-            if accepted is None or message.is_error_frame or message.is_remote_frame:
+        for arbitration_id, flags, data in self._drain_frames():
+            accepted = self._accepted.get(arbitration_id)
+            if accepted is None or flags & (ERROR | REMOTE):
                 continue
-            self._apply(accepted, bytes(message.data), now_ns)
+            self._apply(accepted, data, now_ns)
         self._watch_timeout(now_ns)
-
-    def _drain(self) -> list[can.Message]:
-        drain = getattr(self.bus, "drain", None)
-        if drain is not None:
-            return drain()
-        messages = []
-        while (message := self.bus.recv(0.0)) is not None:
-            messages.append(message)
-        return messages
 
     def _apply(self, accepted: _Accepted, data: bytes, now_ns: int) -> None:
         check = accepted.checker.check(data)
