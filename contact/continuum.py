@@ -18,7 +18,8 @@ from buscontract.goals import goal_message_names
 from buscontract.e2e import E2EChecker, E2ESender, FrameStatus
 from buscontract.events import ContactEvent, EventEncoder, FrameStatusCounts, MapEntry
 from buscontract.dutprocess import run_dut_process
-from buscontract.sync import Heartbeat, SyncConvention, receive_all
+from buscontract.frames import BRS, ERROR, FD, frame_io
+from buscontract.sync import Heartbeat, SyncConvention
 from contact.controller import GoalTracker, InverseStatics, ObstacleMap, SectionModel
 from contact.sensing import DetectorBank
 
@@ -40,6 +41,9 @@ class ContinuumNode:
     def __init__(self, bus: can.BusABC, diag: can.BusABC | None = None, preset: str | None = None,
                  config: dict[str, Any] | None = None):
         self.bus, self.diag = bus, diag
+        # the frame-level API (buscontract.frames) where the bus has it, adapters over python-can otherwise
+        self._send_frame, self._drain_frames = frame_io(bus)
+        self._send_diag_frame = frame_io(diag)[0] if diag is not None else None
         config = {**CONTROLLER_DEFAULTS, **(config or {})}
         unknown = set(config) - CONFIG_KEYS
         if unknown:
@@ -95,10 +99,7 @@ class ContinuumNode:
 
     # --- receiving -------------------------------------------------------------------------------------------
 
-    def _receive(self, message: can.Message) -> None:
-        if message.is_error_frame:
-            return
-        frame_id, data = message.arbitration_id, bytes(message.data)
+    def _receive(self, frame_id: int, data: bytes) -> None:
         try:
             if frame_id == self.sync_convention.sync.frame_id:
                 self.sync = self.sync_convention.decode_sync(data)
@@ -158,8 +159,9 @@ class ContinuumNode:
 
     def step(self, now_ns: int) -> None:
         self._lengths = self._tensions = None
-        for message in receive_all(self.bus):
-            self._receive(message)
+        for frame_id, flags, data in self._drain_frames():
+            if not flags & ERROR:
+                self._receive(frame_id, data)
         if self.sync is None:
             return
         t_ns = self.sync.time_ns
@@ -243,8 +245,7 @@ class ContinuumNode:
         sources.extend([0 if d is None else int(d.above) for d in detectors])
         codec = self.diag_codec
         data = codec.encode_raw([sources[i] for i in self._diag_order])
-        self.diag.send(can.Message(arbitration_id=codec.frame_id, data=data, is_fd=True, bitrate_switch=True,
-                                   is_extended_id=False, check=False))
+        self._send_diag_frame(codec.frame_id, data, FD | BRS)
 
     def _diag_layout(self) -> tuple[list, list[int]]:
         """The detectors in the diag DBC's order (None where the preset runs none) and, for each diag signal in
@@ -258,7 +259,7 @@ class ContinuumNode:
         return detectors, [places[name] for name in self.diag_codec.signal_names]
 
     def _send(self, frame_id: int, data: bytes) -> None:
-        self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, check=False))
+        self._send_frame(frame_id, data, 0)    # classic frames with 11-bit ids (D-dut layout)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -18,10 +18,10 @@ from typing import Callable, Iterable, Protocol
 
 import can
 
+from buscontract.frames import frame_flags, frame_message
 from harness import _kernel
 from harness.bus import registry
 from harness.bus.confinement import RECESSIVE_BITS_PER_SEQUENCE, ErrorCounters, ErrorState
-from buscontract.frames import frame_flags, frame_message
 from harness.bus.stats import BusStatistics
 from harness.bus.timing import FrameTiming
 from harness.bus.vtime import timestamp_of
