@@ -22,11 +22,11 @@ from buscontract.frames import frame_flags, frame_message
 from harness import _kernel
 from harness.bus import registry
 from harness.bus.confinement import RECESSIVE_BITS_PER_SEQUENCE, ErrorCounters, ErrorState
+from harness.bus.deliveries import stamped_message
 from harness.bus.stats import BusStatistics
 from harness.bus.timing import FrameTiming
 from harness.bus.vtime import timestamp_of
 
-_new_message = object.__new__
 ERROR_FRAME_BITS = 14      # 6-bit error flag + 8-bit error delimiter (superposition ignored)
 INTERMISSION_BITS = 3
 SUSPEND_TRANSMISSION_BITS = 8
@@ -387,22 +387,10 @@ class LockstepNetwork:
 
     @staticmethod
     def _delivered_copy(message: can.Message, end_ns: int, channel: int) -> can.Message:
-        """The one message every receiver shares: the sender's frame stamped with its end of transmission. Built
-        slot by slot (a frame is already checked when sent; can.Message.__init__ would check it again)."""
-        copy = _new_message(can.Message)
-        copy.timestamp = timestamp_of(end_ns)
-        copy.arbitration_id = message.arbitration_id
-        copy.is_extended_id = message.is_extended_id
-        copy.is_remote_frame = message.is_remote_frame
-        copy.is_error_frame = False
-        copy.channel = channel
-        copy.dlc = message.dlc
-        copy.data = message.data
-        copy.is_fd = message.is_fd
-        copy.is_rx = True
-        copy.bitrate_switch = message.bitrate_switch
-        copy.error_state_indicator = message.error_state_indicator
-        return copy
+        """The one message every receiver shares: the sender's frame (its data object too) stamped with its end of
+        transmission."""
+        return stamped_message(end_ns, message.arbitration_id, frame_flags(message), message.dlc, message.data,
+                               channel)
 
     # --- bus-off recovery --------------------------------------------------------------------------------
 
