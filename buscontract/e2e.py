@@ -132,15 +132,16 @@ class E2ESender:
 
     def encode(self, values: Sequence[float]) -> bytes:
         """One frame from the data signals' physical values (in codec order, counter and checksum left out)."""
-        values, counter = list(values), self.counter   # as reference_encode: list() first, then the counter moves
-        self.counter = (counter + 1) % COUNTER_MODULO
-        return self._compiled(values, counter, False)
+        return self._protected(values, False)
 
     def encode_raw(self, raws: Sequence[int | float]) -> bytes:
         """The same from raw values (e.g. a signal's not-available value on dropout)."""
-        raws, counter = list(raws), self.counter
+        return self._protected(raws, True)
+
+    def _protected(self, values: Sequence, raw: bool) -> bytes:
+        values, counter = list(values), self.counter   # as the reference: list() first, then the counter moves
         self.counter = (counter + 1) % COUNTER_MODULO
-        return self._compiled(raws, counter, True)
+        return self._compiled(values, counter, raw)
 
     def reference_encode(self, values: Sequence[float]) -> bytes:
         """`encode` in Python, through the reference codec: what the compiled path is held to."""

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import can
 
+from buscontract.sync import receive_all
+
 #: can.Message's frame kinds as the compiled bus's flags (harness/kernel/bus.h)
 EXTENDED, REMOTE, FD, BRS, ESI = 1, 2, 4, 8, 16
 
@@ -54,13 +56,6 @@ def frame_io(bus: can.BusABC):
         def send_frame(arbitration_id: int, data: bytes, flags: int = 0) -> None:
             bus.send(frame_message(arbitration_id, data, flags))
     if drain_frames is None:
-        drain = getattr(bus, "drain", None)   # the rig's SYNC-stepped buses hand a step's frames over at once
-
         def drain_frames() -> list[Frame]:
-            if drain is not None:
-                return [message_frame(message) for message in drain()]
-            frames = []
-            while (message := bus.recv(0.0)) is not None:
-                frames.append(message_frame(message))
-            return frames
+            return [message_frame(message) for message in receive_all(bus)]
     return send_frame, drain_frames

@@ -6,7 +6,6 @@
 
 #define CRC8_POLY 0x2F
 #define CRC8_XOR_OUT 0xFF
-#define EXACT_INTEGERS 9007199254740992.0 /* 2^53: doubles hold every integer up to here */
 
 /* Python's round(): half to even, the default rounding mode; only for finite x with |x| < 2^63. */
 static int round_to_raw(double x, int64_t *raw) {

@@ -11,6 +11,8 @@
 
 typedef enum { CONVERSION_IDENTITY, CONVERSION_INTEGER, CONVERSION_LINEAR } Conversion;
 
+#define EXACT_INTEGERS 9007199254740992.0 /* 2^53: doubles hold every integer up to here */
+
 typedef struct {
     int big_space;      /* bits counted in int.from_bytes(data, "big") instead of "little" */
     int shift, length;  /* bit position in that space, width 1..64 */

@@ -9,7 +9,6 @@
 
 #define MAX_PAYLOAD 64
 #define MAX_SIGNALS 512 /* 64 bytes hold at most 512 one-bit signals */
-#define EXACT_INTEGERS 9007199254740992.0
 
 typedef struct {
     PyObject_HEAD

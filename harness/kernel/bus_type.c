@@ -108,33 +108,30 @@ static PyObject *delivery_tuple(const Delivery *delivery) {
 }
 
 /* drain(node) -> [(end_ns, arbitration_id, flags, dlc, data), ...], oldest first */
-static PyObject *bus_drain_method(BusObject *self, PyObject *node) {
+/* Every delivery of a node's inbox, oldest first, each made into a Python object by `item_of`. */
+static PyObject *drain_with(BusObject *self, PyObject *node, PyObject *(*item_of)(const Delivery *)) {
     size_t index;
     if (!node_index(self, node, &index)) return NULL;
     PyObject *list = PyList_New(0);
     const Delivery *delivery;
     while (list && (delivery = bus_next(&self->bus, index))) {
-        PyObject *item = delivery_tuple(delivery);
+        PyObject *item = item_of(delivery);
         if (!item || PyList_Append(list, item) < 0) Py_CLEAR(list);
         Py_XDECREF(item);
     }
     return list;
 }
 
+static PyObject *frame_tuple(const Delivery *delivery) {
+    const BusFrame *f = &delivery->frame;
+    return Py_BuildValue("(kIy#)", (unsigned long)f->id, f->flags, (const char *)f->data, (Py_ssize_t)f->length);
+}
+
+static PyObject *bus_drain_method(BusObject *self, PyObject *node) { return drain_with(self, node, delivery_tuple); }
+
 /* drain_frames(node) -> [(arbitration_id, flags, data), ...], oldest first: the frame-level API's drain */
 static PyObject *bus_drain_frames_method(BusObject *self, PyObject *node) {
-    size_t index;
-    if (!node_index(self, node, &index)) return NULL;
-    PyObject *list = PyList_New(0);
-    const Delivery *delivery;
-    while (list && (delivery = bus_next(&self->bus, index))) {
-        const BusFrame *f = &delivery->frame;
-        PyObject *item = Py_BuildValue("(kIy#)", (unsigned long)f->id, f->flags, (const char *)f->data,
-                                       (Py_ssize_t)f->length);
-        if (!item || PyList_Append(list, item) < 0) Py_CLEAR(list);
-        Py_XDECREF(item);
-    }
-    return list;
+    return drain_with(self, node, frame_tuple);
 }
 
 /* pop(node) -> the oldest delivery, or None */
