@@ -6,12 +6,16 @@ STRICT = ["-Wall", "-Wextra", "-Werror", "-std=c11", "-O2", "-ffp-contract=off"]
 
 setup(ext_modules=[
     Extension("buscontract._wire", sources=["buscontract/wire/module.c", "buscontract/wire/wire.c",
-                                            "buscontract/wire/codec.c", "buscontract/wire/codec_type.c"],
+                                            "buscontract/wire/codec.c", "buscontract/wire/codec_spec.c",
+                                            "buscontract/wire/codec_type.c"],
               include_dirs=["buscontract/wire"], extra_compile_args=STRICT),
     Extension("harness._blf", sources=["harness/kernel/blfmodule.c", "harness/kernel/blf.c"],
               include_dirs=["harness/kernel"], extra_compile_args=STRICT, libraries=["z"]),
     Extension("harness._kernel", sources=["harness/kernel/kernelmodule.c", "harness/kernel/plant_step.c",
                                           "harness/kernel/bus_type.c", "harness/kernel/bus.c", "harness/kernel/blf.c",
-                                          "buscontract/wire/wire.c"],
+                                          "harness/kernel/plant_side_type.c", "harness/kernel/sensor_chain.c",
+                                          "harness/kernel/random_stream.c", "harness/kernel/publisher.c",
+                                          "buscontract/wire/wire.c", "buscontract/wire/codec.c",
+                                          "buscontract/wire/codec_spec.c"],
               include_dirs=["harness/kernel", "buscontract/wire"], extra_compile_args=STRICT, libraries=["z"]),
 ])

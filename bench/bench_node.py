@@ -133,6 +133,9 @@ def node_alone(out_dir: Path) -> float:
 
 def main() -> None:
     fmus.ensure_built()
+    from bench_plant import bare_us, best
+
+    bare = best(bare_us, 3)
     runs = sorted(timed_run() for _ in range(REPEATS))
     node = sorted(r[0] for r in runs)
     loop = sorted(r[1] for r in runs)
@@ -141,6 +144,8 @@ def main() -> None:
     print(f"  node: {node[0] * 1e6:.1f} / {node[REPEATS // 2] * 1e6:.1f} us per sample (target <= 50 us)")
     print(f"  closed loop with this node: {factor[-1]:.1f}x / {factor[REPEATS // 2]:.1f}x real time (target >= 10x), "
           f"{loop[0] * 1e6:.0f} / {loop[REPEATS // 2] * 1e6:.0f} us per step")
+    print(f"  = {loop[0] * 1e6 / bare:.1f}x / {loop[REPEATS // 2] * 1e6 / bare:.1f}x the bare FMU step "
+          f"({bare:.2f} us; target <= 12x)")
     stages, whole = stage_budget()
     print("  where the node's time goes (one run, stages nest as listed):")
     for label, _, _ in STAGES:

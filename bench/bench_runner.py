@@ -57,10 +57,7 @@ def budgeted_run(plan_path: Path, out_dir: str) -> tuple[float, dict[str, float]
         rig = run.rig
         for owner, attribute, label in (
                 (run.receiver, "step", "actuator node (commands -> plant inputs)"),
-                (run.sensors, "sample", "sensor chain (9 channels)"),
-                (run.publisher, "step", "sensor node (encode + E2E, 3 frames)"),
-                (run.operator, "step", "operator node"),
-                (run.sync, "frame", "SYNC encode"),
+                (run.plant_side, "step", "plant side: sensor chain, sensor frames, operator, SYNC"),
                 (rig, "advance", "lockstep bus (timing model, delivery, recording)"),
                 (run.dut, "step", "reference DUT node"),
                 (run, "_observe", "rig monitor (events, diag)"),
@@ -94,6 +91,7 @@ def main() -> None:
           f"reference DUT, BLF + traces): best of 2")
     print(f"  wall {best:.2f} s -> real-time factor {DURATION / best:.1f}x (target >= 30x)")
     print(f"  {step_us:.1f} us per step = {step_us / bare:.1f}x the bare FMU step ({bare:.2f} us)")
+    print(f"  plant side: {'compiled' if run.plant_side.compiled else 'python: ' + run.plant_side_reason}")
     print(f"per-step budget (instrumented run, {wall_budget / steps * 1e6:.1f} us/step incl. timing overhead):")
     accounted = 0.0
     for label, seconds in sorted(budget.items(), key=lambda item: -item[1]):

@@ -137,6 +137,11 @@ class Binding:
             (plant._api, self._in_vrs, self.inputs, self._out_vrs, self.outputs)).step
         self._stage_names = (api.set_name, api.do_step_name, api.get_name)
 
+    @property
+    def outputs_address(self) -> int:
+        """Where the output buffer is, for compiled readers (they keep this binding alive)."""
+        return ctypes.addressof(self.outputs)
+
     def refresh_outputs(self) -> None:
         """Read the outputs as they are now (e.g. right after initialisation, before the first step)."""
         api = self.plant._api

@@ -50,7 +50,7 @@ class LockstepRig:
     def __init__(self, bitrate: int, data_bitrate: int | None, exact_stuffing: bool, faults: BuiltFaults,
                  listeners: list, with_dut: bool, reference_bus: bool = False):
         #: why the main bus runs the Python model, or None: it runs compiled (harness/kernel/bus.c)
-        self.python_bus_reason = "the run asked for the Python reference" if reference_bus else \
+        self.python_bus_reason = "the run asked for the Python reference path" if reference_bus else \
             compiled_refusal(faults.send, faults.wire, faults.floods, exact_stuffing) or _log_refusal(listeners)
         self.network = LockstepNetwork(bitrate=bitrate, data_bitrate=data_bitrate, exact_stuffing=exact_stuffing,
                                        send_faults=faults.send, wire_faults=faults.wire, floods=faults.floods,

@@ -45,9 +45,10 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-format", choices=LOG_FORMATS, default="blf",
                         help="the CAN log: can.blf (default), can.log (candump, for `cantools decode`) or can.asc")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--reference-bus", action="store_true",
-                        help="run the lockstep bus in its Python reference model even where the compiled one could "
-                             "(the outputs are the same; timing.path says which ran)")
+    parser.add_argument("--reference-path", action="store_true",
+                        help="run every part of the step in its Python reference (the lockstep bus, the plant side) "
+                             "even where the compiled one could (the outputs are the same; timing.path says which "
+                             "ran)")
 
 
 def _options(args: argparse.Namespace) -> RunOptions:
@@ -57,7 +58,7 @@ def _options(args: argparse.Namespace) -> RunOptions:
     return RunOptions(bus=args.bus, seed=args.seed, dut=args.dut, out_dir=args.out,
                       heartbeat_timeout=args.heartbeat_timeout, progress=not args.no_progress,
                       log_format=getattr(args, "log_format", "blf"),
-                      reference_bus=getattr(args, "reference_bus", False))
+                      reference_path=getattr(args, "reference_path", False))
 
 
 def summary_line(result: Result) -> str:

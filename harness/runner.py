@@ -19,7 +19,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from buscontract.frames import ERROR, codec_flags, frame_io
+from buscontract.frames import ERROR
 from buscontract.codec import codecs_for
 from buscontract.busspec import BusOpenError, parse_bus_spec
 from buscontract.contract import load_database
@@ -34,6 +34,7 @@ from harness.interrupts import INTERRUPTS
 from harness.operator import OperatorNode
 from harness.plan.schema import Plan
 from harness.plant import FMUError, Plant, find_fmu
+from harness.plant_side import CompiledPlantSide, PythonPlantSide, plant_side_refusal
 from harness.rigbus import BusLost, DutConflict, DutError, DutTimeout, ExternalRig, LockstepRig
 from harness.sensors.chain import SensorChain, SensorFault
 from harness.step_path import step_path
@@ -53,7 +54,7 @@ class RunOptions:
     baseline: bool = False               # internal: the no-contact baseline run of a plan
     progress: bool = False               # a progress bar on stderr for runs longer than a few seconds
     log_format: str = "blf"              # the CAN log's suffix: blf, log (candump) or asc
-    reference_bus: bool = False          # the lockstep bus in Python even where the compiled one could run
+    reference_path: bool = False         # every part of the step in its Python reference (harness.step_path)
 
 
 @dataclass
@@ -148,6 +149,8 @@ class Run:
         self.events = EventAssembler(self.contract)
         self.dut = None
         self.traces: TraceRecorder | None = None
+        self.plant_side: PythonPlantSide | CompiledPlantSide | None = None
+        self.plant_side_reason = "the run ended before its plant side was built"
 
     def _run_name(self) -> str:
         return self.plan.plan.name + ("-baseline" if self.options.baseline else "")
@@ -169,7 +172,6 @@ class Run:
         self.binding = self.plant.bind(self.environment.input_names + actuator_inputs, outputs)
         self.sensor_sources = [self.binding.output_index[c] for c in self.sensors.channels]
         self.env_sources = [self.binding.output_index[n] for n in self.environment.reaction_names]
-        self.truth_now = [0.0] * len(self.sensor_sources)
         self.measured = [0.0] * len(self.sensor_sources)
         # the traces exist before the bus and its log: a run stopped while the bus is built still writes both
         self.traces = TraceRecorder(self.n_steps + 1, outputs, self.sensors.channels, diag_message_signals(self.contract))
@@ -200,7 +202,7 @@ class Run:
             section, bus = self.plan.plan, self.robot.bus
             self.rig = LockstepRig(section.bitrate or bus.bitrate, section.data_bitrate or bus.data_bitrate,
                                    section.exact_stuffing, faults, listeners, with_dut=self.dut_mode != "none",
-                                   reference_bus=self.options.reference_bus)
+                                   reference_bus=self.options.reference_path)
         buses = self.rig.buses
         self.publisher = SensorPublisher(buses["plant"], self.mapping, self.sensors.channels, self.measured)
         self.receiver = ActuatorReceiver(buses["plant"], self.mapping, parameters, self.binding.input_names,
@@ -208,15 +210,23 @@ class Run:
         self.operator = OperatorNode(buses["operator"], self.contract, self.plan.operator)
         self.sync_convention = SyncConvention.for_robot(self.contract)
         self.sync = SyncSender(self.sync_convention)
-        sync_codec = self.sync_convention.sync
-        self._send_sync, _ = frame_io(buses["sync"])
-        self._sync_id, self._sync_flags = sync_codec.frame_id, codec_flags(sync_codec)
+        self.plant_side = self._build_plant_side(buses["sync"])
         diag = diag_message_signals(self.contract)
         self.diag_codec = codecs_for(self.contract, diag=True).get(DIAG_MESSAGE) if diag else None
-        self.diag_row = [math.nan] * len(diag)
+        self._no_diag = (math.nan,) * len(diag)
+        self.diag_row = self._no_diag
         self.dut = self._build_dut()
         if self.rig.external:
             self.rig.join()   # the DUT process announces itself before SYNC 0; its Version is checked
+
+    def _build_plant_side(self, sync_bus) -> PythonPlantSide | CompiledPlantSide:
+        network = getattr(self.rig, "network", None)
+        self.plant_side_reason = plant_side_refusal(network, self.sensors)
+        if self.plant_side_reason is None:
+            return CompiledPlantSide(network, self.binding, self.sensor_sources, self.sensors, self.publisher,
+                                     self.operator.step, self.sync, self.traces)
+        return PythonPlantSide(self.binding.outputs, self.sensor_sources, self.sensors, self.publisher,
+                               self.operator.step, self.sync, sync_bus, self.traces)
 
     def _build_dut(self):
         if self.dut_mode in ("none", "external"):
@@ -288,21 +298,11 @@ class Run:
         rig, outputs = self.rig, self.binding.outputs
         rig.advance(t_ns)
         self.receiver.step(t_ns)
-        truth = self.truth_now
-        for i, source in enumerate(self.sensor_sources):
-            truth[i] = outputs[source]
-        self.sensors.sample(t_ns, truth, self.measured)
-        self.publisher.step(t_ns)
-        self.operator.step(t_ns)
-        # SYNC last: on the lockstep bus every frame of t_n arbitrates by id (SYNC still goes first on the wire);
-        # over a hub or a real interface send order is delivery order, so SYNC closes the step's frames and a DUT
-        # process stepping on it sees step n's frames in step n, as the in-process DUT does
-        sync, sync_frame = self.sync.frame(t_ns)
-        self._send_sync(self._sync_id, sync_frame, self._sync_flags)
+        sync_counter = self.plant_side.step(t_ns)    # sensor chain, sensor frames, the operator's, SYNC last
         rig.advance(t_ns + self.phase_ns)
         if self.dut is not None:
             self.dut.step(t_ns + self.phase_ns)
-        rig.wait_for_heartbeat(sync.counter, t_ns + self.phase_ns)
+        rig.wait_for_heartbeat(sync_counter, t_ns + self.phase_ns)
         self._observe()
         self._record_row(n, t_ns, diag=True)
         self.environment.write_inputs(t_ns / NS_PER_S, self.binding.inputs)
@@ -326,8 +326,8 @@ class Run:
                 self.events.feed(arbitration_id, data)
 
     def _record_row(self, n: int, t_ns: int, diag: bool) -> None:
-        self.traces.record(n, t_ns / NS_PER_S, self.binding.outputs, self.measured, self.diag_row if diag else None)
-        self.diag_row = [math.nan] * len(self.diag_row)
+        self.plant_side.record_row(n, t_ns / NS_PER_S, self.diag_row if diag else None)
+        self.diag_row = self._no_diag
 
     def _can_log(self) -> Path:
         return self.artifact_dir / f"can.{self.options.log_format}"
@@ -341,6 +341,8 @@ class Run:
     # --- the record ------------------------------------------------------------------------------------------
 
     def _record(self, error: str | None, wall: float, step_times: np.ndarray) -> RunRecord:
+        if self.plant_side is not None:
+            self.traces.note_rows(self.plant_side.rows)
         traces = self.traces.columns() if self.traces is not None else {}
         steps_done = int(np.count_nonzero(step_times))
         simulated = steps_done * self.h_ns / NS_PER_S
@@ -350,7 +352,8 @@ class Run:
                   "step_p99": float(np.percentile(step_times[:steps_done], 99)) if steps_done else math.nan,
                   "path": step_path(lockstep=self.dut_mode != "external", exact_stuffing=self.plan.plan.exact_stuffing,
                                     log_format=self.options.log_format if self.artifact_dir is not None else None,
-                                    python_bus_reason=getattr(self.rig, "python_bus_reason", None))}
+                                    python_bus_reason=getattr(self.rig, "python_bus_reason", None),
+                                    python_plant_side_reason=self.plant_side_reason)}
         artifacts = {}
         if self.artifact_dir is not None and traces:
             from harness.traces import write_table

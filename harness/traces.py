@@ -51,6 +51,10 @@ class TraceRecorder:
             self.diag[row] = diag
         self.rows = max(self.rows, row + 1)
 
+    def note_rows(self, rows: int) -> None:
+        """Rows another writer filled in these arrays (the compiled plant side writes its rows in place)."""
+        self.rows = max(self.rows, rows)
+
     def columns(self) -> dict[str, np.ndarray]:
         n = self.rows
         out = {"time": self.time[:n]}

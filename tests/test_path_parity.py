@@ -1,6 +1,6 @@
-"""Every landed plan run both ways — the lockstep bus compiled (harness/kernel/bus.c) and its Python reference
-(harness/bus/network.py, `RunOptions.reference_bus`) — gives the same can.blf bytes, the same traces and the same
-result.json outside `timing`; and each run's `timing.path` says which bus it ran."""
+"""Every landed plan run both ways — compiled (the lockstep bus of harness/kernel/bus.c, the plant side of
+harness/kernel/plant_side_type.c) and in the Python reference (`RunOptions.reference_path`) — gives the same can.blf
+bytes, the same traces and the same result.json outside `timing`; and each run's `timing.path` says which ran."""
 from __future__ import annotations
 
 import contextlib
@@ -17,23 +17,29 @@ from harness.cli import main
 PLANS = sorted((Path(__file__).resolve().parents[1] / "test_plans" / "tendril").glob("*.toml"))
 
 
-def _outputs(plan: Path, folder: Path, reference_bus: bool) -> tuple[bytes, dict, dict]:
-    arguments = ["run", str(plan), "--out", str(folder), "--no-progress"] + (["--reference-bus"] if reference_bus else [])
+COMPILED_PARTS = ("lockstep_bus", "sensor_chain", "sensor_publisher_sync", "traces")
+
+
+def _outputs(plan: Path, folder: Path, reference: bool) -> tuple[bytes, dict, dict]:
+    arguments = ["run", str(plan), "--out", str(folder), "--no-progress"] + (["--reference-path"] if reference else [])
     with contextlib.redirect_stdout(io.StringIO()):
         assert main(arguments) in (0, 1)
     (run_dir,) = [p for p in folder.iterdir() if p.is_dir()]
     record = json.loads((run_dir / "result.json").read_text().replace(str(folder), "<out>"))
     path = record.pop("timing")["path"]
-    assert path["lockstep_bus"] == ("python: the run asked for the Python reference" if reference_bus else
+    assert path["lockstep_bus"] == ("python: the run asked for the Python reference path" if reference else
                                     "compiled"), path
+    for part in COMPILED_PARTS[1:]:
+        assert path[part].startswith("python: the lockstep bus runs in Python") if reference else \
+            path[part] == "compiled", (part, path)
     table = pq.read_table(run_dir / "traces.parquet").to_pydict()
     return (run_dir / "can.blf").read_bytes(), table, record
 
 
 @pytest.mark.parametrize("plan", PLANS, ids=[p.stem for p in PLANS])
 def test_both_paths_give_the_same_run(plan, tmp_path):
-    compiled = _outputs(plan, tmp_path / "compiled", reference_bus=False)
-    reference = _outputs(plan, tmp_path / "reference", reference_bus=True)
+    compiled = _outputs(plan, tmp_path / "compiled", reference=False)
+    reference = _outputs(plan, tmp_path / "reference", reference=True)
     assert compiled[0] == reference[0], "can.blf differs"
     assert compiled[1].keys() == reference[1].keys()
     for name in compiled[1]:

@@ -40,6 +40,8 @@ def test_log_format_log_writes_a_candump_log_that_cantools_decodes(tmp_path):
     assert path["can_log"] == "python: python-can writes the log format (only BLF is compiled)"
     assert path["plant_step"] == path["codec_e2e"] == path["frame_lengths"] == "compiled"
     assert path["lockstep_bus"] == "python: the CAN log is not BLF (the compiled bus writes BLF only)"
+    assert path["sensor_chain"] == path["sensor_publisher_sync"] == path["traces"] == \
+        "python: the lockstep bus runs in Python (the compiled plant side queues on the compiled bus)"
     assert "timing.path" not in (folder / "report.html").read_text() and "can_log" in (folder / "report.html").read_text()
 
 
@@ -47,7 +49,9 @@ def test_a_blf_run_says_its_log_was_written_compiled(tmp_path):
     result = run_plan(load_plan(PLANS / "static-taps-reference.toml"), RunOptions(out_dir=str(tmp_path)))
     assert result.timing["path"]["can_log"] == result.timing["path"]["lockstep_bus"] == "compiled"
     assert set(result.timing["path"]) == {"plant_step", "codec_e2e", "frame_lengths", "can_log", "lockstep_bus",
-                                          "plant_nodes", "sensor_chain", "traces", "dut"}
+                                          "sensor_chain", "sensor_publisher_sync", "traces", "actuator_receiver",
+                                          "dut"}
+    assert result.timing["path"]["sensor_chain"] == result.timing["path"]["traces"] == "compiled"
 
 
 def test_golden_update_of_a_copied_plan_writes_beside_the_copy(tmp_path, capsys):

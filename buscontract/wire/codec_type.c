@@ -5,6 +5,7 @@
 #include <Python.h>
 
 #include "codec.h"
+#include "codec_spec.h"
 #include "codec_type.h"
 
 #define MAX_PAYLOAD 64
@@ -27,20 +28,6 @@ static void codec_dealloc(Codec *self) {
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
-static int read_spec(PyObject *row, SignalSpec *spec) {
-    int conversion;
-    if (!PyArg_ParseTuple(row, "ppiippidddd|p", &spec->big_space, &spec->is_signed, &spec->shift, &spec->length,
-                          &spec->is_float, &spec->clamp, &conversion, &spec->scale, &spec->offset, &spec->low,
-                          &spec->high))
-        return -1;
-    if (spec->length < 1 || spec->length > 64 || spec->shift < 0 || conversion < 0 || conversion > 2) {
-        PyErr_SetString(PyExc_ValueError, "a signal spec needs 1 <= length <= 64, shift >= 0, conversion 0..2");
-        return -1;
-    }
-    spec->conversion = (Conversion)conversion;
-    return 0;
-}
-
 /* Codec(length, signals, reference, counter_index, crc_index, crc_byte, data_id_register) */
 static int codec_init(Codec *self, PyObject *args, PyObject *kwargs) {
     (void)kwargs;
@@ -59,7 +46,7 @@ static int codec_init(Codec *self, PyObject *args, PyObject *kwargs) {
     self->signals = PyMem_Calloc((size_t)self->count + 1, sizeof(SignalSpec));
     if (!self->signals) return PyErr_NoMemory(), -1;
     for (Py_ssize_t i = 0; i < self->count; i++) {
-        if (read_spec(PyTuple_GET_ITEM(rows, i), &self->signals[i]) < 0) return -1;
+        if (codec_read_spec(PyTuple_GET_ITEM(rows, i), &self->signals[i]) < 0) return -1;
     }
     for (int i = 0; i < 4; i++) {
         self->reference[i] = PyTuple_GET_ITEM(reference, i);

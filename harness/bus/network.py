@@ -153,6 +153,17 @@ class LockstepNetwork:
         return self._core is not None
 
     @property
+    def core(self) -> "_kernel.Bus":
+        """The compiled bus (harness._kernel.Bus) for the kernel's other parts to queue on; compiled buses only."""
+        if self._core is None:
+            raise CompiledBusError("the lockstep bus runs in Python: it has no compiled core")
+        return self._core
+
+    def node_index(self, name: str) -> int:
+        """A node's index on the compiled bus."""
+        return self.nodes[name].index if self.core is not None else -1
+
+    @property
     def stats(self) -> BusStatistics:
         """The run's bus statistics (from the compiled bus, when it runs one)."""
         if self._core is None:

@@ -78,6 +78,31 @@ class SensorPublisher:
             self.sent[published.codec.name] += 1
 
 
+    def compiled_messages(self) -> tuple:
+        """Every published message as harness._kernel.PlantSide takes it: (id, flags, length, cycle_ns, offset_ns,
+        measured channel of each data signal, signal rows, counter index, checksum index, checksum byte, data id
+        register, next counter); -1 where there is no counter or checksum."""
+        rows = []
+        for published in self._messages:
+            layout, codec = published.sender.layout, published.codec
+            rows.append((published.arbitration_id, published.flags, codec.length, published.cycle_ns,
+                         published.offset_ns, published.sources, codec.compiled_rows, _index(layout.counter_index),
+                         _index(layout.crc_index), _index(layout.crc_byte), layout.data_id_register,
+                         published.sender.counter))
+        return tuple(rows)
+
+    def deferred_encode(self, index: int, physical: Sequence[float], counter: int) -> bytes:
+        """The frame the compiled publisher leaves to this reference (a dropout, a value its codec defers): message
+        `index` of `compiled_messages` with E2E counter `counter`."""
+        published = self._messages[index]
+        published.sender.counter = counter
+        return _encode(published, list(physical))
+
+
+def _index(position: int | None) -> int:
+    return -1 if position is None else position
+
+
 def _encode(published: _Published, physical: list[float]) -> bytes:
     if all(v == v for v in physical):  # no NaN: the fast path
         return published.sender.encode(physical)

@@ -241,6 +241,14 @@ static PyMethodDef module_functions[] = {
     {NULL, NULL, 0, NULL},
 };
 
+Bus *bus_of(PyObject *object) {
+    if (!PyObject_TypeCheck(object, &BusType)) {
+        PyErr_SetString(PyExc_TypeError, "expected a harness._kernel.Bus");
+        return NULL;
+    }
+    return &((BusObject *)object)->bus;
+}
+
 int add_bus_type(PyObject *module) {
     if (PyType_Ready(&BusType) < 0 || PyModule_AddFunctions(module, module_functions) < 0) return -1;
     Py_INCREF(&BusType);

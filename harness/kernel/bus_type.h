@@ -4,6 +4,11 @@
 
 #include <Python.h>
 
+#include "bus.h"
+
 int add_bus_type(PyObject *module);
+
+/* The C bus inside a harness._kernel.Bus (a TypeError set and NULL for anything else); the object owns it. */
+Bus *bus_of(PyObject *object);
 
 #endif

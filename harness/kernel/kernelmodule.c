@@ -1,10 +1,12 @@
 /* harness._kernel: the compiled pieces of the rig's step (issue 11) for Python. So far: PlantStep, one plant step
  * (inputs written, doStep, outputs read) through the FMU's function pointers in one call, and Bus, the fault-free
- * lockstep bus (bus_type.c). */
+ * lockstep bus (bus_type.c), and PlantSide, the plant side of a step: sensor chain, sensor frames, SYNC and the
+ * trace row (plant_side_type.c). */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
 #include "bus_type.h"
+#include "plant_side_type.h"
 #include "plant_step.h"
 
 typedef struct {
@@ -92,7 +94,7 @@ PyMODINIT_FUNC PyInit__kernel(void) {
         Py_DECREF(created);
         return NULL;
     }
-    if (add_bus_type(created) < 0) {
+    if (add_bus_type(created) < 0 || add_plant_side_type(created) < 0) {
         Py_DECREF(created);
         return NULL;
     }

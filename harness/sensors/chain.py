@@ -2,10 +2,12 @@
 faults, each element seeded by its own name so adding a fault leaves every other stream alone."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, MutableSequence, Sequence
 
+from harness import _kernel
 from harness.bus.faults import seeded_random
 from harness.fixture_files import read_toml
 from harness.sensors.kinds import SENSOR_KINDS, Quantiser, SensorElement, SensorSpecError
@@ -77,13 +79,15 @@ class SensorChain:
     def __init__(self, spec: SensorSpec, faults: Sequence[SensorFault] = (), seed: int = 0):
         self.spec = spec
         self.channels = list(spec.channels)
-        self._chains: list[list[SensorElement]] = []
+        self._chains: list[list] = []
+        self.elements: list[list[SensorElement]] = []   # per channel, in the order a sample passes them
         by_channel: dict[str, list[SensorElement]] = {name: _spec_elements(c, seed) for name, c in spec.channels.items()}
         for fault in faults:
             element = self._fault_element(fault, seed)
             by_channel[fault.signal].append(element)
         for name in self.channels:
             elements = _with_resolution_overrides(sorted(by_channel[name], key=lambda e: e.stage))
+            self.elements.append(elements)
             # elements active for the whole run are called directly, windowed ones check their window
             self._chains.append([e.transform if _always_active(e) else e.apply for e in elements])
 
@@ -107,6 +111,21 @@ class SensorChain:
             out[i] = value
 
 
+    def compiled_refusal(self) -> str | None:
+        """Why this chain cannot run compiled (an element kind with no compiled form), or None."""
+        for channel, elements in zip(self.channels, self.elements):
+            for element in elements:
+                if element.kind not in _kernel.SENSOR_KINDS:
+                    return f"the sensor kind {element.kind!r} ({channel}) has no compiled form"
+        return None
+
+    def compiled_channels(self, sources: Sequence[int]) -> tuple:
+        """Every channel as harness._kernel.PlantSide takes it: (its truth's index in the plant outputs, its
+        elements' compiled forms). The streams are copied: this chain must not sample after."""
+        return tuple((source, tuple(element.compiled_form() for element in elements))
+                     for source, elements in zip(sources, self.elements))
+
+
 def _always_active(element: SensorElement) -> bool:
     return element.start_ns == 0 and element.end_ns is None and not isinstance(element, _QuantiserWithOverrides)
 
@@ -114,11 +133,19 @@ def _always_active(element: SensorElement) -> bool:
 class _QuantiserWithOverrides(SensorElement):
     """The channel's own quantiser, standing aside while a resolution-loss fault is active."""
 
+    kind = Quantiser.kind
     stage = Quantiser.stage
 
     def __init__(self, base: Quantiser | None, overrides: list[Quantiser]):
         self.base, self.overrides = base, overrides
         self.start_ns, self.end_ns = 0, None
+
+    def compiled_form(self) -> tuple:
+        """A resolution element whose step is NaN without a quantiser of its own, with the overrides' windows."""
+        step = self.base.params["step"] if self.base is not None else math.nan
+        windows = tuple((q.start_ns, -1 if q.end_ns is None else q.end_ns, q.params["step"]) for q in self.overrides)
+        state = (self.base or self.overrides[0]).rng.getstate()
+        return (self.kind, (step,), 0, -1, state, windows)
 
     def apply(self, t_ns: int, value: float) -> float:
         for override in self.overrides:

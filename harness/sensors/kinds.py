@@ -9,6 +9,7 @@ import random
 from collections import deque
 from typing import ClassVar, Mapping
 
+from harness import _kernel
 from harness.parameters import ParameterError, check_names, in_range, not_negative, positive, probability, whole
 from harness.registry import registrar
 
@@ -52,7 +53,9 @@ class SensorElement:
         """The kind's parameters, defaults filled in, if every one is known, given when required, finite and in
         its range; else a ParameterError naming it (the plan loader reports it under the fault's key)."""
         check_names(cls.kind, cls.parameters, given)
-        params = {**{k: v for k, v in cls.parameters.items() if v is not None}, **given}
+        # floats throughout, so an integer parameter computes as the compiled chain's doubles do
+        params = {k: float(v) for k, v in {**{k: v for k, v in cls.parameters.items() if v is not None},
+                                            **given}.items()}
         cls.check(params)
         return params
 
@@ -71,6 +74,13 @@ class SensorElement:
 
     def transform(self, t_ns: int, value: float) -> float:
         raise NotImplementedError
+
+    def compiled_form(self) -> tuple:
+        """The element as harness._kernel.PlantSide takes it: (kind, parameters in the compiled kind's order,
+        start_ns, end_ns or -1, its random stream's state, resolution overrides). KeyError: no compiled form."""
+        order = _kernel.sensor_kind_parameters(self.kind)
+        return (self.kind, tuple(self.params[name] for name in order), self.start_ns,
+                -1 if self.end_ns is None else self.end_ns, self.rng.getstate(), ())
 
 
 @register_sensor_kind("offset")

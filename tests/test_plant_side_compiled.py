@@ -1,0 +1,246 @@
+"""The compiled plant side (harness/kernel/plant_side_type.c) is held to its Python reference: the sensor chain bit
+for bit for every registered kind, any windows, seeds and signals (NaN and infinities included), with the same
+errors; Python's random streams (MT19937, random(), gauss()) reproduced draw for draw; the sensor frames (E2E
+counter and CRC-8, dropouts and deferred values through the reference's encoders), the operator's frames and SYNC
+in the order and with the payloads the Python path queues them; and the trace rows."""
+from __future__ import annotations
+
+import ctypes
+import math
+import random
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from buscontract.codec import CodecError
+from buscontract.sync import SyncConvention, SyncSender
+from harness import _kernel
+from harness.bus.faults import seeded_random
+from harness.bus.network import LockstepNetwork
+from harness.bus.plant_nodes import SensorPublisher
+from harness.robot import find_robot
+from harness.sensors.chain import ChannelSpec, SensorChain, SensorFault, SensorSpec
+from harness.sensors.kinds import SENSOR_KINDS
+from harness.traces import TraceRecorder
+
+MS = 1_000_000
+SYNC = SyncConvention.for_robot("tendril")
+
+
+def _chain_kernel(chain: SensorChain, outputs) -> _kernel.PlantSide:
+    """A PlantSide with only a sensor chain (and SYNC, which it always sends) on a bus of its own."""
+    bus = _kernel.Bus(1e6, 1e6, 10 * MS, 1)
+    plant, sync = bus.add_node(False), bus.add_node(False)
+    codec = SYNC.sync
+    return _kernel.PlantSide(bus, plant, sync, ctypes.addressof(outputs), len(outputs),
+                             chain.compiled_channels(range(len(outputs))), (),
+                             (codec.frame_id, 0, codec.length, codec.compiled_rows, 0),
+                             None, SYNC.encode_sync, None, None, outputs)
+
+
+def test_every_registered_kind_has_a_compiled_form():
+    assert set(_kernel.SENSOR_KINDS) == set(SENSOR_KINDS)
+    for kind, cls in SENSOR_KINDS.items():
+        assert set(_kernel.sensor_kind_parameters(kind)) == set(cls.parameters), kind
+
+
+@given(seed=st.integers(0, 2**64 - 1), name=st.text(max_size=12), before=st.integers(0, 3),
+       draws=st.integers(0, 700))
+@settings(max_examples=60, deadline=None)
+def test_random_streams_draw_as_python_does(seed, name, before, draws):
+    """MT19937, random() and gauss() with its cached second value (handed over cached or not), past regenerations
+    of the state (624 words)."""
+    reference = seeded_random(seed, name)
+    for _ in range(before):
+        reference.gauss(0.0, 1.0)
+    chain = SensorChain(SensorSpec("t", {"x": ChannelSpec("x", "1", {})}, "t"))
+    element = SENSOR_KINDS["noise"]("x", random.Random(), sigma=1.0)
+    element.rng.setstate(reference.getstate())
+    chain.elements[0] = [element]
+    outputs = (ctypes.c_double * 1)()
+    kernel = _chain_kernel(chain, outputs)
+    for n in range(draws):
+        kernel.step(n * MS)
+        assert kernel.measured[0] == reference.gauss(0.0, 1.0), n
+
+
+def _fault(kind: str, data) -> dict[str, float]:
+    draw = data.draw
+    finite = st.floats(-10, 10, allow_nan=False)
+    parameters = {
+        "offset": lambda: {"value": draw(finite)},
+        "drift": lambda: {"rate": draw(finite), "random_walk": draw(st.floats(0, 1))},
+        "nonlinearity": lambda: {"fraction": draw(st.floats(-1, 1)), "full_scale": draw(st.floats(0.1, 100))},
+        "noise": lambda: {"sigma": draw(st.floats(0, 2))},
+        "spikes": lambda: {"probability": draw(st.floats(0, 1)), "amplitude": draw(finite)},
+        "range": lambda: {"low": -1.0, "high": draw(st.floats(-0.5, 3))},
+        "resolution": lambda: {"step": draw(st.sampled_from([1e-3, 0.25, 1, 3]))},
+        "stuck_at": lambda: draw(st.sampled_from([{}, {"value": 0.5}])),
+        "delay": lambda: {"samples": draw(st.integers(1, 40))},
+        "dropout": lambda: {"probability": draw(st.floats(0, 1))},
+    }
+    return parameters[kind]()
+
+
+@st.composite
+def chains(draw):
+    """A two-channel sensor spec and a handful of faults of any kind, windowed or not, in any order."""
+    data = draw(st.data())
+    settings_of = {}
+    for channel in ("x", "y"):
+        chosen = {}
+        if draw(st.booleans()):
+            chosen["noise"] = draw(st.floats(0, 0.5))
+        if draw(st.booleans()):
+            chosen["resolution"] = draw(st.sampled_from([1e-3, 0.1, 0.5]))
+        if draw(st.booleans()):
+            chosen["range"] = [-2.0, 2.0]
+        if draw(st.booleans()):
+            chosen.update(nonlinearity=draw(st.floats(-0.1, 0.1)), full_scale=5.0)
+        settings_of[channel] = chosen
+    faults = []
+    for _ in range(draw(st.integers(0, 6))):
+        kind = draw(st.sampled_from(sorted(SENSOR_KINDS)))
+        start = draw(st.sampled_from([0.0, 0.0, 0.013, 0.05]))
+        end = draw(st.sampled_from([None, None, 0.08, 0.2]))
+        faults.append(SensorFault(draw(st.sampled_from(["x", "y"])), kind, _fault(kind, data), start,
+                                  end if end is None or end > start else None, f"f{len(faults)}"))
+    spec = SensorSpec("t", {c: ChannelSpec(c, "m", s) for c, s in settings_of.items()}, "t")
+    return spec, faults, draw(st.integers(0, 2**32))
+
+
+def _signal(kind: str, n: int) -> tuple[float, float]:
+    if kind == "smooth":
+        return 1.7 * math.sin(0.05 * n), 0.3 * math.cos(0.031 * n) + 1e-3 * n
+    if kind == "steps":
+        return float(n // 17 % 5) - 2.0, (n % 7) * 0.125
+    return (math.nan if n % 29 == 5 else math.sin(n)), math.inf if n == 70 else 0.5
+
+
+@given(chain=chains(), signal=st.sampled_from(["smooth", "steps", "gaps"]), steps=st.integers(1, 250))
+@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_the_compiled_chain_samples_as_the_reference(chain, signal, steps):
+    spec, faults, seed = chain
+    reference, compiled = SensorChain(spec, faults, seed), SensorChain(spec, faults, seed)
+    outputs = (ctypes.c_double * 2)()
+    kernel = _chain_kernel(compiled, outputs)
+    measured = [0.0, 0.0]
+    for n in range(steps):
+        t_ns = n * MS
+        outputs[0], outputs[1] = _signal(signal, n)
+        try:
+            reference.sample(t_ns, list(outputs), measured)
+        except (ValueError, OverflowError) as error:
+            with pytest.raises(type(error)) as raised:
+                kernel.step(t_ns)
+            assert str(raised.value) == str(error)
+            return
+        kernel.step(t_ns)
+        np.testing.assert_array_equal(kernel.measured, measured, err_msg=f"step {n}")
+        assert [math.copysign(1, v) for v in kernel.measured] == [math.copysign(1, v) for v in measured]
+
+
+class _Recording:
+    """A bus endpoint that keeps what is sent through the frame-level API."""
+
+    def __init__(self):
+        self.frames = []
+
+    def send_frame(self, arbitration_id, data, flags=0):
+        self.frames.append((arbitration_id, flags, bytes(data)))
+
+    def drain_frames(self):
+        return []
+
+
+OPERATOR_ID = 0x7F0
+
+
+@given(rows=st.lists(st.lists(st.floats(-0.6, 0.6), min_size=9, max_size=9), min_size=1, max_size=60),
+       dropouts=st.lists(st.tuples(st.integers(0, 59), st.integers(0, 8))),
+       refused=st.none() | st.tuples(st.integers(0, 59), st.integers(0, 8)), offset=st.integers(0, 40))
+@settings(max_examples=80, deadline=None)
+def test_the_compiled_frames_are_the_reference_frames(rows, dropouts, refused, offset):
+    """The Tendril's sensor messages at their cycles (dropouts and values out of range included), an operator
+    frame sent between them and SYNC, and SYNC with its counter: on the wire exactly the frames the Python path
+    sends; a value the codec refuses raises the reference's error."""
+    mapping = find_robot("tendril").signal_mapping()
+    channels = SensorChain(find_robot("tendril").sensor_spec()).channels
+    values = [0.0] * len(channels)
+    reference = SensorPublisher(_Recording(), mapping, channels, values)
+    compiled = SensorPublisher(_Recording(), mapping, channels, [0.0] * len(channels))
+    network = LockstepNetwork(compiled=True)
+    for name in ("plant", "operator", "sync"):
+        network.attach(name)
+    monitor = network.attach("monitor")
+
+    def operator(t_ns):
+        if t_ns % (3 * MS) == 0:
+            network.submit_frame("operator", OPERATOR_ID, 0, bytes([t_ns // MS % 256]))
+
+    outputs = (ctypes.c_double * len(channels))()
+    codec = SYNC.sync
+    kernel = _kernel.PlantSide(network.core, network.node_index("plant"), network.node_index("sync"),
+                               ctypes.addressof(outputs), len(outputs), tuple((i, ()) for i in range(len(outputs))),
+                               compiled.compiled_messages(),
+                               (codec.frame_id, 0, codec.length, codec.compiled_rows, 0),
+                               compiled.deferred_encode, SYNC.encode_sync, operator, None, outputs)
+    sync = SyncSender(SYNC)
+    for step, channel in dropouts:
+        if step < len(rows):
+            rows[step][channel] = math.nan
+    if refused is not None and refused[0] < len(rows):
+        rows[refused[0]][refused[1]] = 1e9       # outside every sensor signal's range: the codec refuses it
+    for n, row in enumerate(rows):
+        t_ns = (n + offset) * MS
+        network.advance(t_ns)
+        values[:] = row
+        outputs[:] = row
+        try:
+            reference.step(t_ns)
+        except CodecError as error:
+            with pytest.raises(CodecError) as raised:
+                kernel.step(t_ns)
+            assert str(raised.value) == str(error)
+            return
+        expected = reference.bus.frames
+        if t_ns % (3 * MS) == 0:
+            expected.append((OPERATOR_ID, 0, bytes([t_ns // MS % 256])))
+        counter, sync_frame = sync.frame(t_ns)
+        expected.append((codec.frame_id, 0, sync_frame))
+        assert kernel.step(t_ns) == counter.counter
+        network.advance(t_ns + MS - 1)
+        assert [(i, f, bytes(d)) for i, f, d in monitor.drain_frames()] == sorted(expected, key=lambda e: e[0]), n
+        reference.bus.frames = []
+    assert kernel.refused == 0
+
+
+def test_trace_rows_are_the_recorders_rows():
+    outputs = (ctypes.c_double * 3)(1.5, -2.0, math.nan)
+    spec = SensorSpec("t", {"a": ChannelSpec("a", "m", {"noise": 0.1}), "b": ChannelSpec("b", "m", {})}, "t")
+    reference, compiled = SensorChain(spec, seed=3), SensorChain(spec, seed=3)
+    traces = [TraceRecorder(5, ["p", "q", "r"], ["a", "b"], ["d1", "d2"]) for _ in range(2)]
+    bus = _kernel.Bus(1e6, 1e6, 10 * MS, 1)
+    codec = SYNC.sync
+    arrays = traces[1]
+    kernel = _kernel.PlantSide(bus, bus.add_node(False), bus.add_node(False), ctypes.addressof(outputs), 3,
+                               compiled.compiled_channels([0, 1]), (),
+                               (codec.frame_id, 0, codec.length, codec.compiled_rows, 0), None, SYNC.encode_sync,
+                               None, (arrays.time, arrays.truth, arrays.measured, arrays.diag, 5, 2), outputs)
+    measured = [0.0, 0.0]
+    for n, diag in enumerate([(1.0, 2), None, (math.nan, -1)]):
+        outputs[0] = 0.1 * n
+        reference.sample(n * MS, [outputs[0], outputs[1]], measured)
+        traces[0].record(n, n * 1e-3, outputs, measured, diag)
+        kernel.step(n * MS)
+        kernel.record_row(n, n * 1e-3, diag)
+    traces[1].note_rows(kernel.rows)
+    for (name, expected), (other, got) in zip(traces[0].columns().items(), traces[1].columns().items()):
+        assert name == other
+        np.testing.assert_array_equal(got, expected, err_msg=name)
+    with pytest.raises(IndexError):
+        kernel.record_row(5, 0.0, None)
+    with pytest.raises(ValueError, match="one value per diag column"):
+        kernel.record_row(1, 0.0, (1.0,))
