@@ -15,6 +15,7 @@ setup(ext_modules=[
                                           "harness/kernel/bus_type.c", "harness/kernel/bus.c", "harness/kernel/blf.c",
                                           "harness/kernel/plant_side_type.c", "harness/kernel/sensor_chain.c",
                                           "harness/kernel/random_stream.c", "harness/kernel/publisher.c",
+                                          "harness/kernel/receiver.c",
                                           "buscontract/wire/wire.c", "buscontract/wire/codec.c",
                                           "buscontract/wire/codec_spec.c"],
               include_dirs=["harness/kernel", "buscontract/wire"], extra_compile_args=STRICT, libraries=["z"]),

@@ -8,6 +8,7 @@ without a DUT, so the figure is the plant side's: sensor chain, publisher, bus, 
 asserts nothing."""
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 import time
@@ -84,18 +85,21 @@ def synthetic_robot(folder: Path, name: str, outputs: list[str]) -> None:
         'data_bitrate = 5_000_000\n')
 
 
-def step_us(robot: str, folder: Path) -> float:
+def step_us(robot: str, folder: Path) -> tuple[float, float]:
+    """(µs per step of the loop, µs per step of the whole run with its build and its outputs), best of 2."""
     plan = folder / f"{robot}.toml"
     plan.write_text(PLAN.format(robot=robot, duration=DURATION))
-    best = None
+    loop = whole = math.inf
     for _ in range(2):
         run = Run(load_plan(plan), RunOptions(out_dir=str(folder / "out")))
         started = time.perf_counter()
         record = run.execute()
         elapsed = time.perf_counter() - started
         assert record.verdict_error is None, record.verdict_error
-        best = elapsed if best is None else min(best, elapsed)
-    return best / record.step_count * 1e6
+        assert record.timing["path"]["sensor_chain"] == "compiled", record.timing["path"]
+        loop = min(loop, record.timing["step_mean"] * 1e6)
+        whole = min(whole, elapsed / record.step_count * 1e6)
+    return loop, whole
 
 
 def main() -> None:
@@ -107,17 +111,18 @@ def main() -> None:
         for n in (half, full):
             synthetic_robot(folder, f"synth{n}", outputs[:n])
         os.environ["HARNESS_ROBOT_PATH"] = str(folder / "robots")
-        tendril = step_us("tendril", folder)
+        tendril, tendril_whole = step_us("tendril", folder)
         measured = {n: step_us(f"synth{n}", folder) for n in (half, full)}
-    slope = (measured[full] - measured[half]) / (full - half)
-    priced = measured[full] + slope * (PRICED - full)
+    slope = (measured[full][0] - measured[half][0]) / (full - half)
+    priced = measured[full][0] + slope * (PRICED - full)
     print(f"plant side per 1 ms step, {DURATION:g} s hold plan, no DUT (sensor chain, publisher, bus, log, traces), "
-          f"best of 2:")
-    print(f"  Tendril, 9 channels in 3 classic frames        {tendril:7.1f} us")
-    for n, us in measured.items():
-        print(f"  synthetic, {n:2d} channels in {-(-n // PER_MESSAGE)} CAN FD frames     {us:7.1f} us   = "
-              f"{us / tendril:.2f}x the Tendril")
-    print(f"  {PRICED} channels, on the line through them ({slope:.2f} us per channel)  {priced:7.1f} us   = "
+          f"best of 2; the loop's mean step, and the whole run per step (build, parquet and log files included):")
+    print(f"  Tendril, 9 channels in 3 classic frames        {tendril:7.1f} us              (whole run "
+          f"{tendril_whole:5.1f} us)")
+    for n, (us, whole) in measured.items():
+        print(f"  synthetic, {n:2d} channels in {-(-n // PER_MESSAGE)} CAN FD frames     {us:7.1f} us = "
+              f"{us / tendril:.2f}x the Tendril (whole run {whole:5.1f} us = {whole / tendril_whole:.2f}x)")
+    print(f"  {PRICED} channels, on the line through them ({slope:.2f} us per channel)  {priced:7.1f} us = "
           f"{priced / tendril:.2f}x the Tendril (issue 11's target: <= 2x)")
 
 

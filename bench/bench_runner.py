@@ -56,8 +56,7 @@ def budgeted_run(plan_path: Path, out_dir: str) -> tuple[float, dict[str, float]
     def build_and_instrument(run: Run) -> None:
         rig = run.rig
         for owner, attribute, label in (
-                (run.receiver, "step", "actuator node (commands -> plant inputs)"),
-                (run.plant_side, "step", "plant side: sensor chain, sensor frames, operator, SYNC"),
+                (run.plant_side, "step", "plant side: commands, sensors, sensor frames, operator, SYNC"),
                 (rig, "advance", "lockstep bus (timing model, delivery, recording)"),
                 (run.dut, "step", "reference DUT node"),
                 (run, "_observe", "rig monitor (events, diag)"),

@@ -138,6 +138,11 @@ class Binding:
         self._stage_names = (api.set_name, api.do_step_name, api.get_name)
 
     @property
+    def inputs_address(self) -> int:
+        """Where the input buffer is, for compiled writers (they keep this binding alive)."""
+        return ctypes.addressof(self.inputs)
+
+    @property
     def outputs_address(self) -> int:
         """Where the output buffer is, for compiled readers (they keep this binding alive)."""
         return ctypes.addressof(self.outputs)

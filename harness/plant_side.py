@@ -1,6 +1,7 @@
-"""The rig's plant side of one step — the plant's truth through the sensor chain, the sensor frames due, the
-operator's frames, SYNC — and the step's trace row, either in one compiled call (harness._kernel.PlantSide, on the
-compiled bus) or in Python, the executable reference it is held to (tests/test_path_parity.py)."""
+"""The rig's plant side of one step — the command frames delivered so far into the plant's inputs (with the
+command-timeout safe state), the plant's truth through the sensor chain, the sensor frames due, the operator's
+frames, SYNC — and the step's trace row, either in one compiled call (harness._kernel.PlantSide, on the compiled
+bus) or in Python, the executable reference it is held to (tests/test_path_parity.py)."""
 from __future__ import annotations
 
 from typing import Callable, Sequence
@@ -8,7 +9,7 @@ from typing import Callable, Sequence
 from buscontract.frames import codec_flags, frame_io
 from buscontract.sync import SyncSender
 from harness import _kernel
-from harness.bus.plant_nodes import SensorPublisher
+from harness.bus.plant_nodes import ActuatorReceiver, SensorPublisher
 from harness.sensors.chain import SensorChain
 from harness.traces import TraceRecorder
 
@@ -18,9 +19,10 @@ class PythonPlantSide:
 
     compiled = False
 
-    def __init__(self, outputs: Sequence[float], sources: Sequence[int], sensors: SensorChain,
-                 publisher: SensorPublisher, operator_step: Callable[[int], None], sync: SyncSender, sync_bus,
-                 traces: TraceRecorder):
+    def __init__(self, receiver: ActuatorReceiver, outputs: Sequence[float], sources: Sequence[int],
+                 sensors: SensorChain, publisher: SensorPublisher, operator_step: Callable[[int], None],
+                 sync: SyncSender, sync_bus, traces: TraceRecorder):
+        self.receiver = receiver
         self.outputs, self.sources, self.sensors = outputs, list(sources), sensors
         self.truth = [0.0] * len(self.sources)
         self.measured = publisher.values          # the publisher encodes from this list, sampled in place
@@ -30,7 +32,8 @@ class PythonPlantSide:
         self._sync_id, self._sync_flags = codec.frame_id, codec_flags(codec)
 
     def step(self, t_ns: int) -> int:
-        """Sample, publish, let the operator send, then SYNC; the SYNC counter sent."""
+        """Take the commands, sample, publish, let the operator send, then SYNC; the SYNC counter sent."""
+        self.receiver.step(t_ns)
         truth, outputs = self.truth, self.outputs
         for i, source in enumerate(self.sources):
             truth[i] = outputs[source]
@@ -58,8 +61,9 @@ class CompiledPlantSide:
 
     compiled = True
 
-    def __init__(self, network, binding, sources: Sequence[int], sensors: SensorChain, publisher: SensorPublisher,
-                 operator_step: Callable[[int], None], sync: SyncSender, traces: TraceRecorder):
+    def __init__(self, network, binding, receiver: ActuatorReceiver, sources: Sequence[int], sensors: SensorChain,
+                 publisher: SensorPublisher, operator_step: Callable[[int], None], sync: SyncSender,
+                 traces: TraceRecorder):
         convention = sync.convention
         codec = convention.sync
         trace_arrays = (traces.time, traces.truth, traces.measured, traces.diag, len(traces.time),
@@ -68,7 +72,9 @@ class CompiledPlantSide:
             raise ValueError("the traces' truth columns are not the plant binding's outputs")
         self._kernel = _kernel.PlantSide(
             network.core, network.node_index("plant"), network.node_index("sync"),
-            binding.outputs_address, len(binding.outputs), sensors.compiled_channels(sources),
+            binding.outputs_address, len(binding.outputs),
+            (binding.inputs_address, len(binding.inputs), receiver.compiled_accepted(), receiver.timeout_ns, receiver),
+            sensors.compiled_channels(sources),
             publisher.compiled_messages(),
             (codec.frame_id, codec_flags(codec), codec.length, codec.compiled_rows, sync.counter),
             publisher.deferred_encode, convention.encode_sync, operator_step, trace_arrays, binding)

@@ -223,9 +223,9 @@ class Run:
         network = getattr(self.rig, "network", None)
         self.plant_side_reason = plant_side_refusal(network, self.sensors)
         if self.plant_side_reason is None:
-            return CompiledPlantSide(network, self.binding, self.sensor_sources, self.sensors, self.publisher,
-                                     self.operator.step, self.sync, self.traces)
-        return PythonPlantSide(self.binding.outputs, self.sensor_sources, self.sensors, self.publisher,
+            return CompiledPlantSide(network, self.binding, self.receiver, self.sensor_sources, self.sensors,
+                                     self.publisher, self.operator.step, self.sync, self.traces)
+        return PythonPlantSide(self.receiver, self.binding.outputs, self.sensor_sources, self.sensors, self.publisher,
                                self.operator.step, self.sync, sync_bus, self.traces)
 
     def _build_dut(self):
@@ -297,8 +297,8 @@ class Run:
         t_ns = n * self.h_ns
         rig, outputs = self.rig, self.binding.outputs
         rig.advance(t_ns)
-        self.receiver.step(t_ns)
-        sync_counter = self.plant_side.step(t_ns)    # sensor chain, sensor frames, the operator's, SYNC last
+        # commands into plant inputs, sensor chain, sensor frames, the operator's, SYNC last
+        sync_counter = self.plant_side.step(t_ns)
         rig.advance(t_ns + self.phase_ns)
         if self.dut is not None:
             self.dut.step(t_ns + self.phase_ns)
@@ -348,6 +348,7 @@ class Run:
         simulated = steps_done * self.h_ns / NS_PER_S
         timing = {"wall_time": wall, "simulated_time": simulated,
                   "realtime_factor": simulated / wall if wall > 0 else math.nan,
+                  "step_mean": float(np.mean(step_times[:steps_done])) if steps_done else math.nan,
                   "step_p50": float(np.percentile(step_times[:steps_done], 50)) if steps_done else math.nan,
                   "step_p99": float(np.percentile(step_times[:steps_done], 99)) if steps_done else math.nan,
                   "path": step_path(lockstep=self.dut_mode != "external", exact_stuffing=self.plan.plan.exact_stuffing,

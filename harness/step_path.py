@@ -4,14 +4,13 @@ switches between the two silently (issue 11)."""
 from __future__ import annotations
 
 COMPILED = "compiled"
-NOT_YET = "python: not compiled yet (issue 11's step kernel)"
 
 
 def step_path(*, lockstep: bool, exact_stuffing: bool, log_format: str | None,
               python_bus_reason: str | None = None, python_plant_side_reason: str | None = None) -> dict[str, str]:
     """The path of every part of a step for a run with this bus (`lockstep` False: an external bus), this stuffing
     mode, this CAN log (None: no log written), for the lockstep bus why it runs in Python (None: compiled), and
-    why the plant side (sensor chain, sensor frames, SYNC, trace row) does (None: compiled)."""
+    why the plant side (actuator receiver, sensor chain, sensor frames, SYNC, trace row) does (None: compiled)."""
     if log_format is None:
         log = "none: the run writes no CAN log"
     elif log_format == "blf":
@@ -29,7 +28,7 @@ def step_path(*, lockstep: bool, exact_stuffing: bool, log_format: str | None,
         "lockstep_bus": ("none: frames go to an external bus" if not lockstep else
                          COMPILED if python_bus_reason is None else f"python: {python_bus_reason}"),
         "sensor_publisher_sync": plant_side,
-        "actuator_receiver": NOT_YET,
+        "actuator_receiver": plant_side,
         "sensor_chain": plant_side,
         "traces": plant_side,
         "dut": "python: the DUT is the plan's node (or its own process)",

@@ -20,7 +20,7 @@ from buscontract.sync import EPOCH_UNIX_NS
 from harness import _blf
 from harness.bus.faults import build_bus_faults
 from harness.bus.network import LockstepNetwork
-from harness.bus.recorder import Recorder
+from harness.bus.recorder import BLF_COMPRESSION_LEVEL, Recorder
 from harness.bus.vtime import timestamp_of
 
 FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
@@ -227,11 +227,11 @@ def test_header_times_equal_for_any_timestamp(first, span):
 def test_a_realistic_mixed_run_is_python_cans(tmp_path):
     """Lockstep traffic — sensor frames, FD commands with BRS, remote requests, 29-bit ids, retransmissions after
     wire bit errors (error frames) — for 3 s of virtual time, recorded by the Recorder and by python-can's
-    BLFWriter side by side: the same file, several containers long."""
+    BLFWriter at the rig's compression level side by side: the same file, several containers long."""
     faults = build_bus_faults([{"kind": "bit_errors", "node": "plant", "rate": 2e-4}], {}, {"plant", "dut"}, 7)
     network = LockstepNetwork(data_bitrate=4_000_000, wire_faults=faults.wire)
     recorder = Recorder(tmp_path / "rig.blf")
-    reference = can.BLFWriter(str(tmp_path / "python-can.blf"))
+    reference = can.BLFWriter(str(tmp_path / "python-can.blf"), compression_level=BLF_COMPRESSION_LEVEL)
     network.listeners += [recorder, reference]
     plant, dut = network.attach("plant"), network.attach("dut")
     rng = random.Random(3)
@@ -271,7 +271,8 @@ def test_the_recorder_writes_hub_frames_as_python_can(tmp_path):
     for m in messages:
         recorder(m)
     recorder.close()
-    assert (tmp_path / "hub.blf").read_bytes() == python_can_bytes(tmp_path, messages)
+    assert (tmp_path / "hub.blf").read_bytes() == python_can_bytes(tmp_path, messages,
+                                                                   compression_level=BLF_COMPRESSION_LEVEL)
 
 
 # --- the edges python-can has --------------------------------------------------------------------------------------
@@ -431,3 +432,38 @@ def test_a_write_that_fails_is_an_oserror_naming_the_path():
     except OSError:
         pass
     assert writer.closed
+
+
+@given(st.lists(st.tuples(st.integers(0, 0x7FF), st.integers(0, 0x1FFFFFFF), st.integers(0, 63),
+                          st.sampled_from([0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64]),
+                          st.integers(0, 5_000_000)), max_size=60))
+@settings(max_examples=60, deadline=None)
+def test_the_diag_channel_records_frames_as_python_can_records_their_messages(frames_sent):
+    """A frame sent on the diag channel through the frame-level API is logged (Recorder.record_frame, no
+    can.Message) exactly as python-can's BLFWriter logs the message the channel delivers, whatever its flags."""
+    from buscontract.frames import frame_message
+    from harness.bus.direct import DirectChannel
+
+    with tempfile.TemporaryDirectory() as name:
+        directory = Path(name)
+        channel = DirectChannel(channel=2)
+        recorder = Recorder(directory / "rig.blf")
+        reference = can.BLFWriter(str(directory / "python-can.blf"), compression_level=BLF_COMPRESSION_LEVEL)
+        channel.listeners += [recorder, reference]
+        sender, receiver = channel.attach("dut"), channel.attach("monitor")
+        expected = []
+        for short_id, long_id, flags, length, advance_ns in frames_sent:
+            arbitration_id = long_id if flags & 1 else short_id
+            data = bytes(range(length)) if flags & 4 else bytes(range(min(length, 8)))
+            channel.now_ns += advance_ns
+            if advance_ns % 2:
+                sender.send(frame_message(arbitration_id, data, flags & 31))
+            else:
+                sender.send_frame(arbitration_id, data, flags & 31)
+            expected.append((arbitration_id, flags & (1 | 4 | 8), b"" if flags & 2 else data))
+        assert receiver.drain_frames() == expected
+        channel.close()
+        recorder.close()
+        reference.stop()
+        assert recorder.frames == len(frames_sent)
+        assert (directory / "rig.blf").read_bytes() == (directory / "python-can.blf").read_bytes()

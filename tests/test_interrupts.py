@@ -25,11 +25,14 @@ PARALLEL = 3                  # runs at a time (the machine has 2 cores; each ru
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
+DURATION = 100.0             # s of virtual time: signals come at most 1.1 s after stepping starts
+
+
 def short_plan(folder: Path) -> Path:
-    """The reference plan run on to 20 s: every signal (at most 1.1 s after stepping starts) lands well inside it
-    on a fast, quiet machine too, where 20 s take 3-5 s of wall time."""
+    """The reference plan run on to 100 s: every signal (at most 1.1 s after stepping starts) lands well inside it
+    on a fast, quiet machine too, where the compiled step runs it at 25-75x real time (1.3-4 s of wall time)."""
     path = folder / "short.toml"
-    path.write_text(STATIC.read_text().replace("duration = 4.0", "duration = 20.0")
+    path.write_text(STATIC.read_text().replace("duration = 4.0", f"duration = {DURATION}")
                     .replace('name = "tendril-static-taps-reference"', 'name = "short"'))
     return path
 
@@ -106,7 +109,7 @@ def test_one_two_or_three_signals_never_lose_the_result_or_the_log(tmp_path):
             assert (run.out / "short" / output).is_file(), f"{what}: no {output}"
         frames = list(read_log(run.log))         # to the end: a cut container raises here
         simulated = result["timing"]["simulated_time"]
-        assert simulated < 20.0, what
+        assert simulated < DURATION, what
         if simulated > 0:                         # every step's frames are in the log, the last one included
             last = unix_to_ns(frames[-1].timestamp) / 1e9
             assert simulated - 0.002 <= last <= simulated + 0.001, f"{what}: log ends at {last}, run at {simulated}"

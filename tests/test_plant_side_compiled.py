@@ -2,7 +2,8 @@
 for bit for every registered kind, any windows, seeds and signals (NaN and infinities included), with the same
 errors; Python's random streams (MT19937, random(), gauss()) reproduced draw for draw; the sensor frames (E2E
 counter and CRC-8, dropouts and deferred values through the reference's encoders), the operator's frames and SYNC
-in the order and with the payloads the Python path queues them; and the trace rows."""
+in the order and with the payloads the Python path queues them; the actuator receiver's checks, plant inputs,
+counts and safe state; and the trace rows."""
 from __future__ import annotations
 
 import ctypes
@@ -14,12 +15,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from buscontract.codec import CodecError
+from buscontract.codec import CodecError, codecs_for
+from buscontract.e2e import E2ESender
 from buscontract.sync import SyncConvention, SyncSender
 from harness import _kernel
 from harness.bus.faults import seeded_random
 from harness.bus.network import LockstepNetwork
-from harness.bus.plant_nodes import SensorPublisher
+from harness.bus.plant_nodes import ActuatorReceiver, SensorPublisher
 from harness.robot import find_robot
 from harness.sensors.chain import ChannelSpec, SensorChain, SensorFault, SensorSpec
 from harness.sensors.kinds import SENSOR_KINDS
@@ -34,7 +36,7 @@ def _chain_kernel(chain: SensorChain, outputs) -> _kernel.PlantSide:
     bus = _kernel.Bus(1e6, 1e6, 10 * MS, 1)
     plant, sync = bus.add_node(False), bus.add_node(False)
     codec = SYNC.sync
-    return _kernel.PlantSide(bus, plant, sync, ctypes.addressof(outputs), len(outputs),
+    return _kernel.PlantSide(bus, plant, sync, ctypes.addressof(outputs), len(outputs), None,
                              chain.compiled_channels(range(len(outputs))), (),
                              (codec.frame_id, 0, codec.length, codec.compiled_rows, 0),
                              None, SYNC.encode_sync, None, None, outputs)
@@ -183,7 +185,8 @@ def test_the_compiled_frames_are_the_reference_frames(rows, dropouts, refused, o
     outputs = (ctypes.c_double * len(channels))()
     codec = SYNC.sync
     kernel = _kernel.PlantSide(network.core, network.node_index("plant"), network.node_index("sync"),
-                               ctypes.addressof(outputs), len(outputs), tuple((i, ()) for i in range(len(outputs))),
+                               ctypes.addressof(outputs), len(outputs), None,
+                               tuple((i, ()) for i in range(len(outputs))),
                                compiled.compiled_messages(),
                                (codec.frame_id, 0, codec.length, codec.compiled_rows, 0),
                                compiled.deferred_encode, SYNC.encode_sync, operator, None, outputs)
@@ -225,7 +228,7 @@ def test_trace_rows_are_the_recorders_rows():
     bus = _kernel.Bus(1e6, 1e6, 10 * MS, 1)
     codec = SYNC.sync
     arrays = traces[1]
-    kernel = _kernel.PlantSide(bus, bus.add_node(False), bus.add_node(False), ctypes.addressof(outputs), 3,
+    kernel = _kernel.PlantSide(bus, bus.add_node(False), bus.add_node(False), ctypes.addressof(outputs), 3, None,
                                compiled.compiled_channels([0, 1]), (),
                                (codec.frame_id, 0, codec.length, codec.compiled_rows, 0), None, SYNC.encode_sync,
                                None, (arrays.time, arrays.truth, arrays.measured, arrays.diag, 5, 2), outputs)
@@ -244,3 +247,64 @@ def test_trace_rows_are_the_recorders_rows():
         kernel.record_row(5, 0.0, None)
     with pytest.raises(ValueError, match="one value per diag column"):
         kernel.record_row(1, 0.0, (1.0,))
+
+
+INPUTS = ["u_cmd_1", "u_cmd_2", "u_cmd_3", "T_cmd_1", "T_cmd_2", "T_cmd_3"]
+OUTPUTS = ["u_1", "u_2", "u_3", "T_1", "T_2", "T_3"]
+COMMAND_DAMAGE = ("none", "none", "none", "corrupt", "short", "repeat", "skip", "other id", "remote")
+
+
+def _receiver(network, name, actuation):
+    inputs = (ctypes.c_double * len(INPUTS))()
+    outputs = (ctypes.c_double * len(OUTPUTS))(0.004, -0.002, -0.002, 9.0, 6.0, 6.0)
+    return ActuatorReceiver(network.attach(name), find_robot("tendril").signal_mapping(), {"actuation": actuation},
+                            INPUTS, inputs, OUTPUTS, outputs), inputs, outputs
+
+
+@given(steps=st.lists(st.lists(st.tuples(st.sampled_from(COMMAND_DAMAGE), st.floats(-0.02, 0.02)), max_size=3),
+                      min_size=1, max_size=80), actuation=st.sampled_from([0.0, 1.0]))
+@settings(max_examples=120, deadline=None)
+def test_the_compiled_receiver_takes_commands_as_the_reference(steps, actuation):
+    """Command traffic of any shape — good frames, corrupted, short, repeated and skipped counters, other ids,
+    remote frames, silences that reach the command timeout — gives the same plant inputs, the same rejected and
+    lost counts and the same safe-state episodes through the compiled receiver as through ActuatorReceiver."""
+    message = "MotorCommand" if actuation == 0.0 else "TensionCommand"
+    codec = codecs_for("tendril")[message]
+    runs = []
+    for compiled in (False, True):
+        network = LockstepNetwork(compiled=True)
+        dut = network.attach("dut")
+        receiver, inputs, outputs = _receiver(network, "plant", actuation)
+        network.attach("sync")
+        kernel = None
+        if compiled:
+            kernel = _kernel.PlantSide(
+                network.core, network.node_index("plant"), network.node_index("sync"),
+                ctypes.addressof(outputs), len(outputs),
+                (ctypes.addressof(inputs), len(inputs), receiver.compiled_accepted(), receiver.timeout_ns, receiver),
+                (), (), (SYNC.sync.frame_id, 0, SYNC.sync.length, SYNC.sync.compiled_rows, 0), None,
+                SYNC.encode_sync, None, None, outputs)
+        sender = E2ESender(codec)
+        trace = []
+        for n, frames in enumerate(steps):
+            for damage, value in frames:
+                data = bytearray(sender.encode([value, -value, value / 2] if actuation == 0.0 else
+                                               [5 + 100 * value, 5.0, 5.0]))
+                if damage == "corrupt":
+                    data[n % len(data)] ^= 1 << (n % 8)
+                elif damage == "short":
+                    data = data[:5]
+                elif damage == "repeat":
+                    sender.counter = (sender.counter - 1) % 16
+                elif damage == "skip":
+                    sender.counter = (sender.counter + 3) % 16
+                frame_id = 0x7FE if damage == "other id" else codec.frame_id
+                dut.send_frame(frame_id, bytes(data), 2 if damage == "remote" else 0)
+            network.advance(n * MS)
+            if kernel is None:
+                receiver.step(n * MS)
+            else:
+                kernel.step(n * MS)
+            trace.append(tuple(inputs))
+        runs.append((trace, dict(receiver.rejected), dict(receiver.lost), receiver.command_timeouts))
+    assert runs[1] == runs[0]

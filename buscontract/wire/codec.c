@@ -146,3 +146,57 @@ uint8_t e2e_checksum(uint8_t data_id_register, const uint8_t *payload, size_t le
     reg = crc8_register(reg, payload + crc_byte + 1, length - crc_byte - 1);
     return (uint8_t)(reg ^ CRC8_XOR_OUT);
 }
+
+static double float_raw(const SignalSpec *s, uint64_t bits) {
+    if (s->length == 64) {
+        double raw;
+        memcpy(&raw, &bits, sizeof raw);
+        return raw;
+    }
+    uint32_t word = (uint32_t)bits;
+    float narrow;
+    memcpy(&narrow, &word, sizeof narrow);
+    return narrow;
+}
+
+static void decoded_double(DecodedValue *out, double value) {
+    out->kind = DECODED_DOUBLE;
+    out->double_value = value;
+}
+
+CodecOutcome codec_decode_value(const SignalSpec *s, const uint8_t *payload, size_t length, int physical,
+                                DecodedValue *out) {
+    uint64_t bits = codec_raw_bits(s, payload, length);
+    if (s->is_float) {
+        double raw = float_raw(s, bits);
+        decoded_double(out, !physical || s->conversion == CONVERSION_IDENTITY ? raw : raw * s->scale + s->offset);
+        return CODEC_OK;
+    }
+    int unsigned_64 = !s->is_signed && s->length == 64;
+    int64_t raw = codec_signed_raw(s, bits);
+    if (!physical || s->conversion == CONVERSION_IDENTITY) {
+        out->kind = unsigned_64 ? DECODED_UNSIGNED : DECODED_SIGNED;
+        out->unsigned_value = bits;
+        out->signed_value = raw;
+        return CODEC_OK;
+    }
+    if (s->conversion == CONVERSION_INTEGER) {
+        int64_t scaled;
+        if (unsigned_64 || __builtin_mul_overflow(raw, (int64_t)s->scale, &scaled)
+            || __builtin_add_overflow(scaled, (int64_t)s->offset, &out->signed_value))
+            return CODEC_DEFER;
+        out->kind = DECODED_SIGNED;
+        return CODEC_OK;
+    }
+    double as_double = unsigned_64 ? (double)bits : (double)raw;
+    decoded_double(out, s->offset == 0.0 && s->scale > 0.0 ? as_double * s->scale : as_double * s->scale + s->offset);
+    return CODEC_OK;
+}
+
+CodecOutcome codec_decode_double(const SignalSpec *s, const uint8_t *payload, size_t length, double *out) {
+    DecodedValue value;
+    if (codec_decode_value(s, payload, length, 1, &value) != CODEC_OK) return CODEC_DEFER;
+    *out = value.kind == DECODED_SIGNED ? (double)value.signed_value
+           : value.kind == DECODED_UNSIGNED ? (double)value.unsigned_value : value.double_value;
+    return CODEC_OK;
+}

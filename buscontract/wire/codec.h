@@ -40,6 +40,22 @@ uint64_t codec_raw_bits(const SignalSpec *signal, const uint8_t *payload, size_t
 /* The raw value as a signed integer (two's complement applied for signed signals). */
 int64_t codec_signed_raw(const SignalSpec *signal, uint64_t bits);
 
+/* One decoded value as the reference computes it: an integer (its Python type is int) or a double. */
+typedef struct {
+    enum { DECODED_SIGNED, DECODED_UNSIGNED, DECODED_DOUBLE } kind;
+    int64_t signed_value;
+    uint64_t unsigned_value;
+    double double_value;
+} DecodedValue;
+
+/* A signal's raw (physical = 0) or physical value from a payload of `length` bytes; CODEC_DEFER where the C does
+ * not take it on (an integer conversion that overflows). */
+CodecOutcome codec_decode_value(const SignalSpec *signal, const uint8_t *payload, size_t length, int physical,
+                                DecodedValue *out);
+
+/* The same as a double, as Python's float() of it (what a plant input takes). */
+CodecOutcome codec_decode_double(const SignalSpec *signal, const uint8_t *payload, size_t length, double *out);
+
 /* CRC-8/AUTOSAR register after `data` (no final XOR); the table is built on first use. */
 uint8_t crc8_register(uint8_t reg, const uint8_t *data, size_t length);
 

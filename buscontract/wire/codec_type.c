@@ -111,34 +111,14 @@ static PyObject *codec_encode_raw_method(Codec *self, PyObject *values) { return
 /* The decoded value of one signal as the reference's Python type: int for integer signals without a float
  * scale, float otherwise; NULL with no exception set to defer. */
 static PyObject *decoded_value(const SignalSpec *s, const uint8_t *payload, size_t length, int physical) {
-    uint64_t bits = codec_raw_bits(s, payload, length);
-    if (s->is_float) {
-        double raw;
-        if (s->length == 64) {
-            memcpy(&raw, &bits, sizeof raw);
-        } else {
-            uint32_t word = (uint32_t)bits;
-            float narrow;
-            memcpy(&narrow, &word, sizeof narrow);
-            raw = narrow;
-        }
-        if (!physical || s->conversion == CONVERSION_IDENTITY) return PyFloat_FromDouble(raw);
-        return PyFloat_FromDouble(raw * s->scale + s->offset);
+    DecodedValue value;
+    if (codec_decode_value(s, payload, length, physical, &value) != CODEC_OK) return NULL;
+    switch (value.kind) {
+    case DECODED_SIGNED: return PyLong_FromLongLong(value.signed_value);
+    case DECODED_UNSIGNED: return PyLong_FromUnsignedLongLong(value.unsigned_value);
+    case DECODED_DOUBLE: break;
     }
-    int unsigned_64 = !s->is_signed && s->length == 64;
-    int64_t raw = codec_signed_raw(s, bits);
-    if (!physical || s->conversion == CONVERSION_IDENTITY)
-        return unsigned_64 ? PyLong_FromUnsignedLongLong(bits) : PyLong_FromLongLong(raw);
-    if (s->conversion == CONVERSION_INTEGER) {
-        int64_t scaled, value;
-        if (unsigned_64 || __builtin_mul_overflow(raw, (int64_t)s->scale, &scaled)
-            || __builtin_add_overflow(scaled, (int64_t)s->offset, &value))
-            return NULL;
-        return PyLong_FromLongLong(value);
-    }
-    double as_double = unsigned_64 ? (double)bits : (double)raw;
-    if (s->offset == 0.0 && s->scale > 0.0) return PyFloat_FromDouble(as_double * s->scale);
-    return PyFloat_FromDouble(as_double * s->scale + s->offset);
+    return PyFloat_FromDouble(value.double_value);
 }
 
 static PyObject *decode_with(Codec *self, PyObject *data, int physical) {

@@ -162,7 +162,8 @@ class ActuatorReceiver:
         self.command_timeouts = 0
         self.rejected: Counter = Counter()   # (message, status) -> frames refused
         self.lost: Counter = Counter()       # message -> frames missing by the counter (not received at all)
-        self.applied = 0
+        self.applied = 0                     # frames this Python decoded (the compiled receiver's deferred ones too)
+        self._by_index = list(self._accepted.values())
 
     def _accept(self, codec: MessageCodec, message: MessageMapping, input_names: Sequence[str],
                 source: str) -> _Accepted:
@@ -186,17 +187,23 @@ class ActuatorReceiver:
     def _apply(self, accepted: _Accepted, data: bytes, now_ns: int) -> None:
         check = accepted.checker.check(data)
         if not check.usable:
-            self.rejected[(accepted.codec.name, check.status.value)] += 1
-            log.warning("t=%.6f s: %s frame rejected (%s)", now_ns / 1e9, accepted.codec.name, check.status.value)
+            self._rejected(accepted, check.status.value, now_ns)
             return
         if check.status is FrameStatus.LOST:
             self.lost[accepted.codec.name] += check.lost
+        self._decoded(accepted, data)
+        self.last_valid_ns = now_ns
+        self.in_safe_state = False
+
+    def _rejected(self, accepted: _Accepted, status: str, now_ns: int) -> None:
+        self.rejected[(accepted.codec.name, status)] += 1
+        log.warning("t=%.6f s: %s frame rejected (%s)", now_ns / 1e9, accepted.codec.name, status)
+
+    def _decoded(self, accepted: _Accepted, data: bytes) -> None:
         values = accepted.codec.decode(data)
         for target, position in zip(accepted.targets, accepted.data_positions):
             self.inputs[target] = values[position]
         self.applied += 1
-        self.last_valid_ns = now_ns
-        self.in_safe_state = False
 
     def _watch_timeout(self, now_ns: int) -> None:
         reference = self.last_valid_ns if self.last_valid_ns is not None else 0
@@ -204,8 +211,38 @@ class ActuatorReceiver:
             return
         if not self.in_safe_state:
             self.in_safe_state = True
-            self.command_timeouts += 1
-            log.warning("t=%.6f s: no valid command for %d cycles: plant held in its safe state", now_ns / 1e9,
-                        self.timeout_ns // self.cycle_ns)
-            for target, source in zip(self._hold_targets, self._hold_sources):
-                self.inputs[target] = self.outputs[source]
+            self.enter_safe_state(now_ns)
+
+    # --- the compiled receiver's view (harness._kernel.PlantSide): its configuration and its rare events -----
+
+    def compiled_accepted(self) -> tuple:
+        """Every accepted command message as harness._kernel.PlantSide takes it: (id, length, signal rows,
+        counter index, checksum byte, data id register, last counter seen or -1, plant inputs, signal positions);
+        -1 where there is no counter or checksum."""
+        rows = []
+        for frame_id, accepted in self._accepted.items():
+            layout, codec = accepted.checker.layout, accepted.codec
+            last = accepted.checker.last_counter
+            rows.append((frame_id, codec.length, codec.compiled_rows, _index(layout.counter_index),
+                         _index(layout.crc_byte), layout.data_id_register, -1 if last is None else last,
+                         accepted.targets, accepted.data_positions))
+        return tuple(rows)
+
+    def note_rejected(self, index: int, status: str, now_ns: int) -> None:
+        """The compiled receiver refused a frame of accepted message `index` (its FrameStatus value)."""
+        self._rejected(self._by_index[index], status, now_ns)
+
+    def note_lost(self, index: int, lost: int) -> None:
+        self.lost[self._by_index[index].codec.name] += lost
+
+    def deferred_apply(self, index: int, data: bytes) -> None:
+        """A checked frame whose values the compiled receiver leaves to the reference's decode."""
+        self._decoded(self._by_index[index], data)
+
+    def enter_safe_state(self, now_ns: int) -> None:
+        """No valid command for the timeout: hold the plant at its outputs (counted once per episode)."""
+        self.command_timeouts += 1
+        log.warning("t=%.6f s: no valid command for %d cycles: plant held in its safe state", now_ns / 1e9,
+                    self.timeout_ns // self.cycle_ns)
+        for target, source in zip(self._hold_targets, self._hold_sources):
+            self.inputs[target] = self.outputs[source]

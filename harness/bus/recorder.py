@@ -9,11 +9,14 @@ from typing import Iterator
 
 import can
 
+from buscontract import frames
 from harness import _blf
 from harness.bus.vtime import virtual_ns_of
 from harness.interrupts import INTERRUPTS
 
 FORMATS = {".blf": "BLF", ".asc": "ASC", ".log": "candump"}
+#: zlib level of can.blf: level 1 deflates these logs 1.8x faster than the default 6 for about 6 % more bytes
+BLF_COMPRESSION_LEVEL = 1
 
 
 class RecordingError(ValueError):
@@ -34,7 +37,8 @@ class Recorder(can.Listener):
         INTERRUPTS.hold += 1            # the file header: a signal meanwhile waits for the first frame's write
         try:
             if self.path.suffix == ".blf":
-                self._writer = _blf.BlfWriter(str(self.path))     # python-can's listener methods, in C
+                # python-can's listener methods, in C; deflated fast (docs/decisions/compiled-kernel.md, D-kernel-13)
+                self._writer = _blf.BlfWriter(str(self.path), compression_level=BLF_COMPRESSION_LEVEL)
             else:
                 self._writer = can.Logger(str(self.path))
         finally:
@@ -54,6 +58,25 @@ class Recorder(can.Listener):
 
     on_message_received = __call__
 
+    def record_frame(self, timestamp: float, arbitration_id: int, flags: int, data: bytes, channel) -> None:
+        """A received frame given as its fields (buscontract.frames flags): what `__call__` writes for the
+        can.Message of it, with no message made for a BLF log."""
+        if not isinstance(self._writer, _blf.BlfWriter):
+            self(can.Message(timestamp=timestamp, arbitration_id=arbitration_id, data=data, channel=channel,
+                             is_extended_id=bool(flags & frames.EXTENDED), is_remote_frame=bool(flags & frames.REMOTE),
+                             is_fd=bool(flags & frames.FD), bitrate_switch=bool(flags & frames.BRS),
+                             error_state_indicator=bool(flags & frames.ESI), check=False))
+            return
+        interrupts = INTERRUPTS
+        interrupts.hold += 1
+        try:
+            self._writer.write(timestamp, arbitration_id, _blf_flags(flags), len(data), data, channel)
+        finally:
+            interrupts.hold -= 1
+        self.frames += 1
+        if interrupts.pending:
+            interrupts.deliver()
+
     def stop(self) -> None:
         self.close()
 
@@ -68,6 +91,15 @@ class Recorder(can.Listener):
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+_BLF_FLAG_OF = ((frames.EXTENDED, _blf.EXTENDED), (frames.REMOTE, _blf.REMOTE), (frames.FD, _blf.FD),
+                (frames.BRS, _blf.BRS), (frames.ESI, _blf.ESI), (frames.ERROR, _blf.ERROR))
+
+
+def _blf_flags(flags: int) -> int:
+    """buscontract.frames flags as harness._blf's (a received frame: no TX)."""
+    return sum(blf for frame, blf in _BLF_FLAG_OF if flags & frame)
 
 
 def read_log(path: str | Path) -> Iterator[can.Message]:

@@ -1,17 +1,21 @@
 /* harness._kernel.PlantSide: the rig's plant side of one step in one call (harness/plant_side.py builds it from
- * the run's sensor chain, publisher, SYNC and traces): the sensor chain on the plant's outputs, the sensor frames
- * due, SYNC, all queued on the compiled bus; and the step's trace row. Whatever the C defers goes to the Python
- * reference's own encoders. */
+ * the run's actuator receiver, sensor chain, publisher, SYNC and traces): the command frames delivered so far
+ * checked and applied to the plant's inputs (and the command-timeout watch), the sensor chain on the plant's
+ * outputs, the sensor frames due, SYNC, all queued on the compiled bus; and the step's trace row. Whatever the C
+ * defers, and every rare event (a rejected frame, a counter gap, the safe state), goes to the Python reference's
+ * own code. */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
 #include <math.h>
+#include <stdarg.h>
 #include <string.h>
 
 #include "bus_type.h"
 #include "codec_spec.h"
 #include "plant_side_type.h"
 #include "publisher.h"
+#include "receiver.h"
 #include "sensor_chain.h"
 
 #define COUNTER_MODULO 16
@@ -37,6 +41,14 @@ typedef struct {
     int has_traces;
     Py_ssize_t rows, n_diag;
     long refused;                    /* frames a full controller queue refused */
+    AcceptedMessage *accepted;       /* the command messages the receiver takes */
+    size_t n_accepted;
+    double *inputs;                  /* the plant binding's input buffer */
+    size_t n_inputs;
+    int64_t timeout_ns, last_valid_ns;
+    int has_last_valid, in_safe_state;
+    PyObject *receiver;              /* its reference (ActuatorReceiver): note_rejected, note_lost, deferred_apply,
+                                      * enter_safe_state */
     PyObject *keep;                  /* the owners of the output buffer */
 } PlantSideObject;
 
@@ -56,8 +68,19 @@ static void free_message(PublishedMessage *message) {
     PyMem_Free(message->signals);
 }
 
+static void free_accepted(PlantSideObject *self) {
+    for (size_t i = 0; i < self->n_accepted; i++) {
+        PyMem_Free(self->accepted[i].signals);
+        PyMem_Free(self->accepted[i].targets);
+        PyMem_Free(self->accepted[i].positions);
+    }
+    PyMem_Free(self->accepted);
+}
+
 static void plant_side_dealloc(PlantSideObject *self) {
     free_channels(self);
+    free_accepted(self);
+    Py_XDECREF(self->receiver);
     for (size_t i = 0; i < self->n_messages; i++) free_message(&self->messages[i]);
     PyMem_Free(self->messages);
     free_message(&self->sync);
@@ -229,6 +252,66 @@ static int read_sync(PlantSideObject *self, PyObject *row) {
     return read_signals(signals, &self->sync);
 }
 
+static int read_indices(PyObject *rows, size_t **indices, size_t bound, const char *what) {
+    size_t count = (size_t)PyTuple_GET_SIZE(rows);
+    *indices = PyMem_Calloc(count + 1, sizeof(size_t));
+    if (!*indices) return PyErr_NoMemory(), -1;
+    for (size_t i = 0; i < count; i++) {
+        (*indices)[i] = PyLong_AsSize_t(PyTuple_GET_ITEM(rows, i));
+        if (PyErr_Occurred() || (*indices)[i] >= bound)
+            return PyErr_Format(PyExc_IndexError, "%s: an index out of range", what), -1;
+    }
+    return 0;
+}
+
+/* (id, length, signal rows, counter_index, crc_byte, data_id_register, last counter or -1, targets, positions) */
+static int read_accepted(PlantSideObject *self, PyObject *row, AcceptedMessage *message) {
+    PyObject *signals, *targets, *positions;
+    unsigned long id;
+    int length, data_id_register, last_counter;
+    if (!PyArg_ParseTuple(row, "kiO!iiiiO!O!", &id, &length, &PyTuple_Type, &signals, &message->counter_index,
+                          &message->crc_byte, &data_id_register, &last_counter, &PyTuple_Type, &targets,
+                          &PyTuple_Type, &positions))
+        return -1;
+    message->id = (uint32_t)id;
+    message->length = (uint8_t)length;
+    message->data_id_register = (uint8_t)data_id_register;
+    message->has_last = last_counter >= 0;
+    message->last_counter = last_counter >= 0 ? (unsigned)last_counter : 0;
+    if (length < 0 || length > 64 || message->crc_byte >= length || PyTuple_GET_SIZE(targets) != PyTuple_GET_SIZE(positions))
+        return PyErr_SetString(PyExc_ValueError, "a command message of 0..64 bytes, one position per target"), -1;
+    PublishedMessage layout = {0};
+    if (read_signals(signals, &layout) < 0) return -1;
+    message->signals = layout.signals;
+    message->n_signals = layout.n_signals;
+    if (message->counter_index >= (int)message->n_signals)
+        return PyErr_SetString(PyExc_IndexError, "a command message's counter is not one of its signals"), -1;
+    message->n_targets = (size_t)PyTuple_GET_SIZE(targets);
+    if (read_indices(targets, &message->targets, self->n_inputs, "a command's plant input") < 0) return -1;
+    return read_indices(positions, &message->positions, message->n_signals, "a command's signal");
+}
+
+/* (inputs_address, n_inputs, accepted rows, timeout_ns, the ActuatorReceiver) */
+static int read_receiver(PlantSideObject *self, PyObject *row) {
+    PyObject *accepted, *receiver;
+    unsigned long long inputs;
+    long long timeout_ns;
+    if (!PyArg_ParseTuple(row, "KnO!LO", &inputs, &self->n_inputs, &PyTuple_Type, &accepted, &timeout_ns, &receiver))
+        return -1;
+    if (!inputs || timeout_ns <= 0)
+        return PyErr_SetString(PyExc_ValueError, "the receiver: the input buffer and a positive timeout"), -1;
+    self->inputs = (double *)(uintptr_t)inputs;
+    self->timeout_ns = timeout_ns;
+    self->receiver = Py_NewRef(receiver);
+    self->n_accepted = (size_t)PyTuple_GET_SIZE(accepted);
+    self->accepted = PyMem_Calloc(self->n_accepted + 1, sizeof(AcceptedMessage));
+    if (!self->accepted) return PyErr_NoMemory(), -1;
+    for (size_t i = 0; i < self->n_accepted; i++) {
+        if (read_accepted(self, PyTuple_GET_ITEM(accepted, i), &self->accepted[i]) < 0) return -1;
+    }
+    return 0;
+}
+
 static int writable_rows(PyObject *array, Py_buffer *view, Py_ssize_t rows, Py_ssize_t columns) {
     if (PyObject_GetBuffer(array, view, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) < 0) return -1;
     if (strcmp(view->format, "d") != 0 || view->len != rows * columns * (Py_ssize_t)sizeof(double)) {
@@ -259,15 +342,15 @@ no_truth:
     return -1;
 }
 
-/* PlantSide(bus, plant_node, sync_node, outputs_address, n_outputs, channels, messages, sync, defer_message,
- *           defer_sync, before_sync, traces, keep) */
+/* PlantSide(bus, plant_node, sync_node, outputs_address, n_outputs, receiver or None, channels, messages, sync,
+ *           defer_message, defer_sync, before_sync, traces, keep) */
 static int plant_side_init(PlantSideObject *self, PyObject *args, PyObject *kwargs) {
     (void)kwargs;
-    PyObject *bus, *channels, *messages, *sync, *defer_message, *defer_sync, *before_sync, *traces, *keep;
+    PyObject *bus, *receiver, *channels, *messages, *sync, *defer_message, *defer_sync, *before_sync, *traces, *keep;
     unsigned long long outputs;
     if (self->bus_object) return PyErr_SetString(PyExc_RuntimeError, "PlantSide is configured once"), -1;
-    if (!PyArg_ParseTuple(args, "OnnKnO!O!O!OOOOO", &bus, &self->plant_node, &self->sync_node, &outputs,
-                          &self->n_outputs, &PyTuple_Type, &channels, &PyTuple_Type, &messages, &PyTuple_Type, &sync,
+    if (!PyArg_ParseTuple(args, "OnnKnOO!O!O!OOOOO", &bus, &self->plant_node, &self->sync_node, &outputs,
+                          &self->n_outputs, &receiver, &PyTuple_Type, &channels, &PyTuple_Type, &messages, &PyTuple_Type, &sync,
                           &defer_message, &defer_sync, &before_sync, &traces, &keep))
         return -1;
     self->bus = bus_of(bus);
@@ -282,6 +365,7 @@ static int plant_side_init(PlantSideObject *self, PyObject *args, PyObject *kwar
     self->keep = Py_NewRef(keep);
     if (read_channels(self, channels) < 0 || read_messages(self, messages) < 0 || read_sync(self, sync) < 0)
         return -1;
+    if (receiver != Py_None && read_receiver(self, receiver) < 0) return -1;
     return traces == Py_None ? 0 : read_traces(self, traces);
 }
 
@@ -362,6 +446,63 @@ static int send_sync(PlantSideObject *self, int64_t now_ns) {
     return submit(self, self->sync_node, &frame);
 }
 
+static const char *const check_names[] = {"ok", "lost", "frozen", "corrupted", "wrong_length"};
+
+static int call_receiver(PlantSideObject *self, const char *method, const char *format, ...) {
+    va_list arguments;
+    va_start(arguments, format);
+    PyObject *args = Py_VaBuildValue(format, arguments);
+    va_end(arguments);
+    if (!args) return -1;
+    PyObject *function = PyObject_GetAttrString(self->receiver, method);
+    PyObject *result = function ? PyObject_Call(function, args, NULL) : NULL;
+    Py_XDECREF(function);
+    Py_DECREF(args);
+    Py_XDECREF(result);
+    return result ? 0 : -1;
+}
+
+static AcceptedMessage *accepted_of(PlantSideObject *self, uint32_t id, size_t *index) {
+    for (size_t i = 0; i < self->n_accepted; i++) {
+        if (self->accepted[i].id == id) return *index = i, &self->accepted[i];
+    }
+    return NULL;
+}
+
+/* One delivered frame, as ActuatorReceiver._apply takes it. */
+static int take_command(PlantSideObject *self, const BusFrame *frame, int64_t now_ns) {
+    size_t index;
+    AcceptedMessage *message = accepted_of(self, frame->id, &index);
+    if (!message || frame->flags & FRAME_REMOTE) return 0;
+    unsigned lost;
+    CheckStatus status = accepted_check(message, frame->data, frame->length, &lost);
+    if (status >= CHECK_FROZEN) return call_receiver(self, "note_rejected", "(nsL)", (Py_ssize_t)index,
+                                                     check_names[status], (long long)now_ns);
+    if (status == CHECK_LOST && call_receiver(self, "note_lost", "(nI)", (Py_ssize_t)index, lost) < 0) return -1;
+    if (accepted_apply(message, frame->data, self->inputs) != CODEC_OK
+        && call_receiver(self, "deferred_apply", "(ny#)", (Py_ssize_t)index, (const char *)frame->data,
+                         (Py_ssize_t)frame->length) < 0)
+        return -1;
+    self->has_last_valid = 1;
+    self->last_valid_ns = now_ns;
+    self->in_safe_state = 0;
+    return 0;
+}
+
+/* The command frames delivered so far, then the command-timeout watch (ActuatorReceiver.step). */
+static int receive_commands(PlantSideObject *self, int64_t now_ns) {
+    if (!self->receiver) return 0;
+    const Delivery *delivery;
+    while ((delivery = bus_next(self->bus, self->plant_node))) {
+        BusFrame frame = delivery->frame;    /* a copy: the callbacks may run Python */
+        if (take_command(self, &frame, now_ns) < 0) return -1;
+    }
+    int64_t reference = self->has_last_valid ? self->last_valid_ns : 0;
+    if (now_ns - reference < self->timeout_ns || self->in_safe_state) return 0;
+    self->in_safe_state = 1;
+    return call_receiver(self, "enter_safe_state", "(L)", (long long)now_ns);
+}
+
 static int call_before_sync(PlantSideObject *self, PyObject *now) {
     if (self->before_sync == Py_None) return 0;
     PyObject *result = PyObject_CallOneArg(self->before_sync, now);
@@ -369,11 +510,12 @@ static int call_before_sync(PlantSideObject *self, PyObject *now) {
     return result ? 0 : -1;
 }
 
-/* step(t_ns) -> the SYNC counter sent: sensor chain, the sensor frames due, before_sync(t_ns), SYNC, all queued at
- * the bus's time */
+/* step(t_ns) -> the SYNC counter sent: the commands delivered, sensor chain, the sensor frames due,
+ * before_sync(t_ns), SYNC, all queued at the bus's time */
 static PyObject *plant_side_step(PlantSideObject *self, PyObject *argument) {
     long long now_ns = PyLong_AsLongLong(argument);
     if (now_ns == -1 && PyErr_Occurred()) return NULL;
+    if (receive_commands(self, now_ns) < 0) return NULL;
     SensorStatus status = sensor_chain_sample(self->channels, self->n_channels, now_ns, self->outputs, self->measured);
     if (status != SENSOR_OK) return sensor_error(status), NULL;
     unsigned counter = self->sync.counter;
@@ -433,7 +575,8 @@ static PyObject *plant_side_refused(PlantSideObject *self, void *closure) {
 
 static PyMethodDef plant_side_methods[] = {
     {"step", (PyCFunction)plant_side_step, METH_O,
-     "step(t_ns) -> SYNC counter: the sensor chain, the sensor frames due, before_sync(t_ns), SYNC"},
+     "step(t_ns) -> SYNC counter: the commands delivered, the sensor chain, the sensor frames due, before_sync(t_ns), "
+     "SYNC"},
     {"record_row", (PyCFunction)(void (*)(void))plant_side_record_row, METH_FASTCALL,
      "record_row(n, t_s, diag or None): the step's trace row"},
     {NULL, NULL, 0, NULL},
