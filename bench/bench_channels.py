@@ -1,11 +1,10 @@
 """µs per step of synthetic robots with many sensor channels against the Tendril's 9, on the same rig (issue 11's
 figure, so the arm's 60-taxel skin is priced before it exists). A synthetic robot is data made here, as any robot
 is: the Tendril's FMU (its outputs as the measured channels), a copy of its DBC with CAN FD sensor messages of 15
-sixteen-bit signals each (counter and CRC-8, 1 ms), a mapping and a sensor spec. The Tendril FMU has 52 outputs,
-so 26 and 52 channels are measured and 60 is the straight line through them (the per-step cost is linear in the
-channels: one sensor-chain element list per channel, one frame per 15). Every robot runs the same 10 s hold plan
-without a DUT, so the figure is the plant side's: sensor chain, publisher, bus, log, traces. Prints figures;
-asserts nothing."""
+sixteen-bit signals each (counter and CRC-8, 1 ms), a mapping and a sensor spec. The Tendril FMU has 52 outputs;
+past them a channel is a redundant sensor of an output (`source`), with its own noise, so 26, 52 and 60 channels
+are all measured. Every robot runs the same 10 s hold plan without a DUT, so the figure is the plant side's:
+sensor chain, publisher, bus, log, traces. Prints figures; asserts nothing."""
 from __future__ import annotations
 
 import math
@@ -38,9 +37,16 @@ node = "none"
 
 
 def fmu_outputs() -> list[str]:
-    """The Tendril FMU's outputs: the synthetic robots' measured channels are the first n of them."""
+    """The Tendril FMU's outputs: the synthetic robots' measured channels are the first n of them (then redundant
+    sensors of them)."""
     with Plant(find_fmu("Tendril")) as plant:
         return plant.names("output")
+
+
+def channels_of(outputs: list[str], n: int) -> list[tuple[str, str]]:
+    """n (channel, output measured) pairs: the outputs in order, then redundant sensors of them from the first."""
+    return [(outputs[k], outputs[k]) if k < len(outputs) else (f"{outputs[k % len(outputs)]}_{k // len(outputs)}",
+                                                                outputs[k % len(outputs)]) for k in range(n)]
 
 
 def _messages(outputs: list[str]) -> tuple[str, str, list[str]]:
@@ -62,9 +68,9 @@ def _messages(outputs: list[str]) -> tuple[str, str, list[str]]:
     return "\n".join(blocks), "\n".join(attributes), mapping
 
 
-def synthetic_robot(folder: Path, name: str, outputs: list[str]) -> None:
-    """robots/<name>.toml and what it names, in `folder`."""
-    blocks, attributes, sensors = _messages(outputs)
+def synthetic_robot(folder: Path, name: str, channels: list[tuple[str, str]]) -> None:
+    """robots/<name>.toml and what it names, in `folder`, for these (channel, output measured) pairs."""
+    blocks, attributes, sensors = _messages([channel for channel, _ in channels])
     dbc = (ROOT / "buscontract" / "dbc" / "tendril.dbc").read_text()
     definitions = ('BA_DEF_ BO_  "VFrameFormat" ENUM  "StandardCAN","ExtendedCAN","reserved","J1939PG",'
                    + ",".join(['"reserved"'] * 10) + ',"StandardCAN_FD","ExtendedCAN_FD";\n'
@@ -75,8 +81,8 @@ def synthetic_robot(folder: Path, name: str, outputs: list[str]) -> None:
     tendril_mapping = (ROOT / "fixtures" / "mappings" / "tendril.toml").read_text()
     actuators = tendril_mapping[tendril_mapping.index("\n[[actuator]]") + 1:]
     (folder / f"{name}-mapping.toml").write_text(f'robot = "{name}"\n\n' + "\n".join(sensors) + "\n" + actuators)
-    spec = [f'robot = "{name}"\n'] + [f'[channel.{o}]\nresolution = 1e-4\nnoise = 1e-4\nrange = [-3.0, 3.0]\n'
-                                       for o in outputs]
+    spec = [f'robot = "{name}"\n'] + [f'[channel.{c}]\nsource = "{o}"\nresolution = 1e-4\nnoise = 1e-4\n'
+                                       f'range = [-3.0, 3.0]\n' for c, o in channels]
     (folder / f"{name}-sensors.toml").write_text("\n".join(spec))
     (folder / "robots").mkdir(exist_ok=True)
     (folder / "robots" / f"{name}.toml").write_text(
@@ -105,25 +111,24 @@ def step_us(robot: str, folder: Path) -> tuple[float, float]:
 def main() -> None:
     fmus.ensure_built()
     outputs = fmu_outputs()
-    half, full = len(outputs) // 2, len(outputs)
+    counts = (len(outputs) // 2, len(outputs), PRICED)
     with tempfile.TemporaryDirectory() as directory:
         folder = Path(directory)
-        for n in (half, full):
-            synthetic_robot(folder, f"synth{n}", outputs[:n])
+        for n in counts:
+            synthetic_robot(folder, f"synth{n}", channels_of(outputs, n))
         os.environ["HARNESS_ROBOT_PATH"] = str(folder / "robots")
         tendril, tendril_whole = step_us("tendril", folder)
-        measured = {n: step_us(f"synth{n}", folder) for n in (half, full)}
-    slope = (measured[full][0] - measured[half][0]) / (full - half)
-    priced = measured[full][0] + slope * (PRICED - full)
+        measured = {n: step_us(f"synth{n}", folder) for n in counts}
+    slope = (measured[counts[1]][0] - measured[counts[0]][0]) / (counts[1] - counts[0])
     print(f"plant side per 1 ms step, {DURATION:g} s hold plan, no DUT (sensor chain, publisher, bus, log, traces), "
           f"best of 2; the loop's mean step, and the whole run per step (build, parquet and log files included):")
     print(f"  Tendril, 9 channels in 3 classic frames        {tendril:7.1f} us              (whole run "
           f"{tendril_whole:5.1f} us)")
     for n, (us, whole) in measured.items():
         print(f"  synthetic, {n:2d} channels in {-(-n // PER_MESSAGE)} CAN FD frames     {us:7.1f} us = "
-              f"{us / tendril:.2f}x the Tendril (whole run {whole:5.1f} us = {whole / tendril_whole:.2f}x)")
-    print(f"  {PRICED} channels, on the line through them ({slope:.2f} us per channel)  {priced:7.1f} us = "
-          f"{priced / tendril:.2f}x the Tendril (issue 11's target: <= 2x)")
+              f"{us / tendril:.2f}x the Tendril (whole run {whole:5.1f} us = {whole / tendril_whole:.2f}x)"
+              + ("   (issue 11's target: <= 2x)" if n == PRICED else ""))
+    print(f"  {slope:.2f} us per channel between {counts[0]} and {counts[1]} channels")
 
 
 if __name__ == "__main__":

@@ -170,7 +170,7 @@ class Run:
         self.plant.initialize(0.0)
         outputs = self.plant.names("output")
         self.binding = self.plant.bind(self.environment.input_names + actuator_inputs, outputs)
-        self.sensor_sources = [self.binding.output_index[c] for c in self.sensors.channels]
+        self.sensor_sources = [self.binding.output_index[source] for source in self.sensors.sources]
         self.env_sources = [self.binding.output_index[n] for n in self.environment.reaction_names]
         self.measured = [0.0] * len(self.sensor_sources)
         # the traces exist before the bus and its log: a run stopped while the bus is built still writes both

@@ -12,7 +12,7 @@ import pytest
 
 from harness.outputs.sinks import write_outputs
 from harness.plan.loader import PlanError, load_plan_data
-from harness.runner import RunOptions, run_plan
+from harness.runner import RunOptions, execute_plan, run_plan
 
 PROBE = Path(__file__).resolve().parent / "robots" / "probe"
 CONTRACT = str(PROBE / "probe.dbc")
@@ -166,3 +166,42 @@ def test_a_description_whose_sites_do_not_match_the_fmu_is_refused(probe_fmu_dir
     (tmp_path / "probe.toml").write_text(text)
     with pytest.raises(PlanError, match=r"sites names 2 contact site\(s\), the Probe.fmu FMU has 1"):
         load_plan_data(PLAN, "two-sites.toml")
+
+
+def _probe_with_sensors(folder: Path, sensors: str) -> None:
+    """The probe's description in `folder`, with this sensor spec in place of its own."""
+    (folder / "sensors.toml").write_text(sensors)
+    text = (PROBE / "robots" / "probe.toml").read_text().replace('"../', f'"{PROBE}/')
+    text = text.replace(f'"{PROBE}/sensors.toml"', f'"{folder}/sensors.toml"')
+    (folder / "probe.toml").write_text(text)
+
+
+def test_a_redundant_sensor_measures_its_source_with_noise_of_its_own(probe_fmu_dir, monkeypatch, tmp_path):
+    """A channel with `source` measures that output: a second, redundant encoder on pos_x (a safety-rated robot's
+    dual channel) traces the same truth, quantised alike, with its own noise stream."""
+    monkeypatch.setenv("HARNESS_FMU_PATH", str(probe_fmu_dir))
+    monkeypatch.setenv("HARNESS_ROBOT_PATH", str(tmp_path))
+    sensors = (PROBE / "sensors.toml").read_text()
+    sensors = sensors.replace("[channel.pos_x]\nunit = \"m\"\nresolution = 2e-5",
+                              "[channel.pos_x]\nunit = \"m\"\nresolution = 2e-5\nnoise = 5e-6")
+    sensors += '\n[channel.pos_x_second]\nsource = "pos_x"\nunit = "m"\nresolution = 2e-5\nnoise = 5e-6\n'
+    _probe_with_sensors(tmp_path, sensors)
+    record = execute_plan(load_plan_data(PLAN, "redundant.toml"), RunOptions())
+    assert record.verdict_error is None, record.verdict_error
+    first, second = record.traces["measured.pos_x"], record.traces["measured.pos_x_second"]
+    truth = record.traces["truth.pos_x"]
+    for measured in (first, second):
+        assert np.max(np.abs(measured - truth)) < 1e-5 + 6 * 5e-6   # half a step and six sigma of noise
+    assert np.count_nonzero(first != second) > len(first) // 10    # independent noise: they disagree often
+
+
+def test_a_sensor_source_that_is_not_an_output_is_refused(probe_fmu_dir, monkeypatch, tmp_path):
+    monkeypatch.setenv("HARNESS_FMU_PATH", str(probe_fmu_dir))
+    monkeypatch.setenv("HARNESS_ROBOT_PATH", str(tmp_path))
+    _probe_with_sensors(tmp_path, (PROBE / "sensors.toml").read_text()
+                        + '\n[channel.spare]\nsource = "pos_w"\nunit = "m"\n')
+    with pytest.raises(PlanError, match=r"sensors.toml: channel.spare: 'pos_w' is not an output of the Probe FMU"):
+        load_plan_data(PLAN, "spare.toml")
+    _probe_with_sensors(tmp_path, '[channel.pos_x]\nsource = 3\n')
+    with pytest.raises(PlanError, match=r"channel.pos_x: source must be the name of a plant output"):
+        load_plan_data(PLAN, "spare.toml")

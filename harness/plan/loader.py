@@ -164,7 +164,8 @@ def check_plan(plan: Plan, source: str, golden_must_exist: bool = True) -> tuple
         robot = find_robot(plan.plan.plant)
         database = load_database(robot.contract)
         mapping = load_mapping(robot.name, robot.mapping, robot.contract)
-        channels = load_sensor_spec(robot.name, robot.sensors).channels
+        sensor_spec = load_sensor_spec(robot.name, robot.sensors)
+        channels = sensor_spec.channels
     except (RobotError, ContractError, MappingError, SensorSpecError) as error:
         fail("plan.plant", str(error))
     try:
@@ -176,6 +177,11 @@ def check_plan(plan: Plan, source: str, golden_must_exist: bool = True) -> tuple
     if len(robot.sites) != interface.sites:
         fail("plan.plant", f"{robot.source}: sites names {len(robot.sites)} contact site(s), the {fmu.name} FMU has "
                            f"{interface.sites}")
+    outputs = {name for name, spec in variables.items() if spec.causality == "output"}
+    for name, channel in channels.items():
+        if channel.source not in outputs:
+            fail("plan.plant", f"{sensor_spec.source}: channel.{name}: {channel.source!r} is not an output of the "
+                               f"{fmu.stem} FMU (a channel measures the output of its name, or its `source`)")
     _check_params(plan, variables, fmu.stem, fail)
     _check_memory(plan, variables, channels, robot, fail)
     _check_operator(plan, robot, fail)

@@ -12,7 +12,7 @@ from harness.bus.faults import seeded_random
 from harness.fixture_files import read_toml
 from harness.sensors.kinds import SENSOR_KINDS, Quantiser, SensorElement, SensorSpecError
 
-SPEC_KEYS = {"unit", "range", "resolution", "noise", "nonlinearity", "full_scale"}
+SPEC_KEYS = {"unit", "range", "resolution", "noise", "nonlinearity", "full_scale", "source"}
 
 
 @dataclass(frozen=True)
@@ -20,6 +20,12 @@ class ChannelSpec:
     name: str
     unit: str
     settings: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def source(self) -> str:
+        """The plant output the channel measures: `source`, or the output of the channel's own name (two channels
+        of one output are redundant sensors, each with its own noise)."""
+        return self.settings.get("source", self.name)
 
 
 @dataclass(frozen=True)
@@ -38,6 +44,8 @@ def load_sensor_spec(robot: str, path: str | Path) -> SensorSpec:
         unknown = set(settings) - SPEC_KEYS
         if unknown:
             raise SensorSpecError(f"{path}: channel.{name}: unknown key(s) {', '.join(sorted(unknown))}")
+        if not isinstance(settings.get("source", name), str):
+            raise SensorSpecError(f"{path}: channel.{name}: source must be the name of a plant output")
         channels[name] = ChannelSpec(name, settings.get("unit", "1"), dict(settings))
     return SensorSpec(robot, channels, str(path))
 
@@ -79,6 +87,7 @@ class SensorChain:
     def __init__(self, spec: SensorSpec, faults: Sequence[SensorFault] = (), seed: int = 0):
         self.spec = spec
         self.channels = list(spec.channels)
+        self.sources = [spec.channels[name].source for name in self.channels]   # the plant output of each
         self._chains: list[list] = []
         self.elements: list[list[SensorElement]] = []   # per channel, in the order a sample passes them
         by_channel: dict[str, list[SensorElement]] = {name: _spec_elements(c, seed) for name, c in spec.channels.items()}
