@@ -1,6 +1,8 @@
 """Every landed plan run both ways — compiled (the lockstep bus of harness/kernel/bus.c, the plant side of
 harness/kernel/plant_side_type.c) and in the Python reference (`RunOptions.reference_path`) — gives the same can.blf
-bytes, the same traces and the same result.json outside `timing`; and each run's `timing.path` says which ran."""
+bytes, the same traces and the same result.json outside `timing`; and each run's `timing.path` says which ran. So
+does the reference plan with sender faults of every kind and sensor faults (the compiled bus hands the faulted
+frames to the faults in Python; dropouts go to the publisher's reference encoder)."""
 from __future__ import annotations
 
 import contextlib
@@ -34,6 +36,76 @@ def _outputs(plan: Path, folder: Path, reference: bool) -> tuple[bytes, dict, di
             path[part] == "compiled", (part, path)
     table = pq.read_table(run_dir / "traces.parquet").to_pydict()
     return (run_dir / "can.blf").read_bytes(), table, record
+
+
+REFERENCE = PLANS[[p.stem for p in PLANS].index("static-taps-reference")]
+FAULTS = """
+[[fault]]
+message = "TendonLengths"
+kind = "drop"
+probability = 0.05
+burst = 2
+start = 0.5
+
+[[fault]]
+message = "MotorCommand"
+kind = "delay"
+delay = 0.0004
+jitter = 0.0003
+
+[[fault]]
+node = "dut"
+kind = "corrupt"
+probability = 0.02
+start = 1.0
+end = 2.5
+
+[[fault]]
+message = "TendonTensions"
+kind = "reorder"
+probability = 0.03
+
+[[fault]]
+message = "TendonTensions"
+kind = "frozen"
+start = 3.0
+end = 3.2
+
+[[fault]]
+message = "MotorCommand"
+kind = "silence"
+start = 3.5
+end = 3.52
+
+[[fault]]
+signal = "dL_2"
+kind = "dropout"
+probability = 0.1
+start = 0.2
+
+[[fault]]
+signal = "T_1"
+kind = "drift"
+random_walk = 0.05
+"""
+
+
+def test_both_paths_give_the_same_run_with_sender_and_sensor_faults(tmp_path):
+    plan = tmp_path / "faulted.toml"
+    plan.write_text(REFERENCE.read_text().replace('name = "tendril-static-taps-reference"', 'name = "faulted"')
+                    .replace("[dut]", FAULTS + "\n[dut]", 1))
+    compiled = _outputs(plan, tmp_path / "compiled", reference=False)
+    reference = _outputs(plan, tmp_path / "reference", reference=True)
+    assert compiled[0] == reference[0], "can.blf differs"
+    assert compiled[1].keys() == reference[1].keys()
+    for name in compiled[1]:
+        np.testing.assert_array_equal(np.asarray(compiled[1][name], dtype=float),
+                                      np.asarray(reference[1][name], dtype=float), err_msg=name)
+    assert compiled[2] == reference[2]
+    measured = {m["name"]: m["value"] for m in compiled[2]["measurements"]}
+    assert measured["bus.frames_lost"] > 0 and measured["bus.rejected_commands"] > 0, "the faults never acted"
+    assert measured["safety.command_timeouts"] == 1
+    assert np.isnan(np.asarray(compiled[1]["measured.dL_2"], dtype=float)).any(), "no dropout"
 
 
 @pytest.mark.parametrize("plan", PLANS, ids=[p.stem for p in PLANS])

@@ -6,9 +6,10 @@ gets the same message object (never mutate a received message). Bit errors cost 
 retransmission and drive each node's fault confinement (harness.bus.confinement). Bus faults act where they would
 in hardware: on the sender's side before arbitration, or on the wire.
 
-With `compiled=True` a bus without faults runs in C (harness/kernel/bus.c: the same queueing, arbitration, exact
-timing, delivery and statistics, logging straight into a BLF recorder); this Python model is its reference, and
-the only model of faults.
+With `compiled=True` a bus without wire faults runs in C (harness/kernel/bus.c: the same queueing, arbitration,
+exact timing, delivery and statistics, logging straight into a BLF recorder); the frames a sender fault targets
+come back here to pass the faults (`_faulted_submit`) and go on to the C queue. This Python model is its
+reference, and the only model of the wire faults and fault confinement.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from typing import Callable, Iterable, Protocol
 
 import can
 
-from buscontract.frames import frame_flags, frame_message
+from buscontract.frames import BRS, ESI, EXTENDED, FD, REMOTE, frame_flags, frame_message
 from harness import _kernel
 from harness.bus import registry
 from harness.bus.confinement import RECESSIVE_BITS_PER_SEQUENCE, ErrorCounters, ErrorState
@@ -144,6 +145,7 @@ class LockstepNetwork:
                 raise CompiledBusError(f"the compiled lockstep bus: {why}")
             self._core = _kernel.Bus(float(bitrate), float(self.timing.data_bitrate), load_window_ns, channel)
             self.listeners = _CompiledListeners(self._core)
+            self._names_by_index: dict[int, str] = {}
         self.name = name
         if name is not None:
             registry.register(name, self)
@@ -190,6 +192,9 @@ class LockstepNetwork:
         self.nodes[name] = node = _Node(name, receive_own_messages)
         if self._core is not None:
             node.index = self._core.add_node(receive_own_messages)
+            self._names_by_index[node.index] = name
+            if self.send_faults:
+                self._core.send_faults(self._fault_targets(), self._faulted_submit)
 
     def add_endpoint(self, endpoint):
         """Remember an endpoint so `close` shuts it down; returns it."""
@@ -234,12 +239,40 @@ class LockstepNetwork:
             return accepted
         if not self.send_faults:
             return self._enqueue(node, message, self.now_ns)
+        accepted = True
+        for msg, delay in self._offered(name, message):
+            accepted &= self._enqueue(node, msg, self.now_ns + delay)
+        return accepted
+
+    def _offered(self, name: str, message: can.Message) -> list[tuple[can.Message, int]]:
+        """What the sender faults make of a frame node `name` sends now: frames, each with its delay in ns."""
         offered = [(message, 0)]
         for fault in self.send_faults:
             offered = [out for msg, delay in offered for out in _delayed(fault.on_send(name, msg, self.now_ns), delay)]
+        return offered
+
+    def _fault_targets(self) -> tuple[tuple[int, int], ...]:
+        """The (node index, id) pairs (-1: any) whose frames the compiled bus hands to `_faulted_submit`: every
+        frame some sender fault could act on (the others pass every fault unchanged, drawing nothing)."""
+        rows = []
+        for fault in self.send_faults:
+            target = fault.target
+            if target.node is not None and target.node not in self.nodes:
+                continue                    # not attached yet: the table is rebuilt when it is
+            node = -1 if target.node is None else self.nodes[target.node].index
+            rows += [(node, frame_id) for frame_id in ([-1] if target.ids is None else sorted(target.ids))]
+        return tuple(rows)
+
+    def _faulted_submit(self, index: int, arbitration_id: int, flags: int, dlc: int, data: bytes) -> bool:
+        """A frame the compiled bus holds back for the sender faults: through them, then onto the C queue with
+        each one's delay."""
+        message = can.Message(arbitration_id=arbitration_id, data=data, dlc=dlc, is_extended_id=bool(flags & EXTENDED),
+                              is_remote_frame=bool(flags & REMOTE), is_fd=bool(flags & FD),
+                              bitrate_switch=bool(flags & BRS), error_state_indicator=bool(flags & ESI), check=False)
         accepted = True
-        for msg, delay in offered:
-            accepted &= self._enqueue(node, msg, self.now_ns + delay)
+        for msg, delay in self._offered(self._names_by_index[index], message):
+            accepted &= self._core.submit_at(index, msg.arbitration_id, frame_flags(msg), msg.dlc, bytes(msg.data),
+                                             self.now_ns + delay)
         return accepted
 
     def submit_frame(self, name: str, arbitration_id: int, flags: int, data: bytes) -> bool:
@@ -436,9 +469,9 @@ class LockstepNetwork:
 
 
 def compiled_refusal(send_faults, wire_faults, floods, exact_stuffing: bool) -> str | None:
-    """Why a bus cannot run compiled, or None."""
-    if send_faults or wire_faults or floods:
-        return "bus faults are modelled in Python only"
+    """Why a bus cannot run compiled, or None (the sender faults act on the compiled bus's frames in Python)."""
+    if wire_faults or floods:
+        return "wire faults and fault confinement (bit errors, a babbling node) are modelled in Python only"
     if not exact_stuffing:
         return "the worst-case stuffing mode is modelled in Python only"
     return None

@@ -15,7 +15,7 @@ from harness.bus.vtime import virtual_ns_of
 from harness.interrupts import INTERRUPTS
 
 FORMATS = {".blf": "BLF", ".asc": "ASC", ".log": "candump"}
-#: zlib level of can.blf: level 1 deflates these logs 1.8x faster than the default 6 for about 6 % more bytes
+#: zlib level of can.blf: level 1 deflates these logs about 2x faster than the default 6 for some 16 % more bytes
 BLF_COMPRESSION_LEVEL = 1
 
 

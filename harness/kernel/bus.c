@@ -61,15 +61,17 @@ void bus_detach(Bus *bus, size_t node) {
     }
 }
 
-int bus_submit(Bus *bus, size_t node, const BusFrame *frame) {
+int bus_submit_at(Bus *bus, size_t node, const BusFrame *frame, int64_t ready_ns) {
     Inbox *inbox = &bus->nodes[node];
     if (inbox->queued >= BUS_TX_QUEUE_LIMIT) return 0;
     if (!grow((void **)&bus->pending, &bus->pending_capacity, bus->n_pending + 1, sizeof(Pending))) return -1;
     bus->sequence += 1;
-    bus->pending[bus->n_pending++] = (Pending){*frame, bus->now_ns, bus->now_ns, bus->sequence, node};
+    bus->pending[bus->n_pending++] = (Pending){*frame, ready_ns, bus->now_ns, bus->sequence, node};
     inbox->queued += 1;
     return 1;
 }
+
+int bus_submit(Bus *bus, size_t node, const BusFrame *frame) { return bus_submit_at(bus, node, frame, bus->now_ns); }
 
 /* Python's round() of a float to an int: half to even. */
 static int64_t round_ns(double ns) { return (int64_t)nearbyint(ns); }

@@ -1,7 +1,8 @@
 /* The lockstep CAN medium of harness/bus/network.py for a bus without faults, in plain C: frames queued per node,
  * arbitration by id (then age), each frame on the wire for its exact length (wire.c), delivered to every other
- * node at its end, bus statistics, and each delivered frame written to a BLF log (blf.c). Fault confinement and
- * the bus faults stay in Python; network.py is the reference this is held to. */
+ * node at its end, bus statistics, and each delivered frame written to a BLF log (blf.c). A frame may wait before
+ * arbitration (a sender fault's delay: the faults themselves act in Python, bus_type.c hands them the frames they
+ * target); fault confinement and the wire faults stay in Python; network.py is the reference this is held to. */
 #ifndef HARNESS_KERNEL_BUS_H
 #define HARNESS_KERNEL_BUS_H
 
@@ -79,6 +80,9 @@ void bus_detach(Bus *bus, size_t node);
 
 /* Queue a frame from `node` at the bus's current time: 1 queued, 0 refused (its controller is full), -1 no memory. */
 int bus_submit(Bus *bus, size_t node, const BusFrame *frame);
+
+/* The same, the frame ready for arbitration only from `ready_ns` (a sender fault's delay). */
+int bus_submit_at(Bus *bus, size_t node, const BusFrame *frame, int64_t ready_ns);
 
 /* Run the bus to `until_ns`: every frame whose transmission ends by then is delivered (and logged). */
 BusStatus bus_advance(Bus *bus, int64_t until_ns);

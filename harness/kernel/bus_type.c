@@ -6,15 +6,25 @@
 #include "bus_type.h"
 
 typedef struct {
+    long node;            /* -1: any node */
+    long long id;         /* -1: any id */
+} FaultTarget;
+
+typedef struct {
     PyObject_HEAD
     Bus bus;
     int ready;
     PyObject *recorder;   /* the harness._blf.BlfWriter the bus logs into, kept alive */
+    FaultTarget *targets; /* the frames the sender faults act on go to `on_faulted` instead of the queue */
+    size_t n_targets;
+    PyObject *on_faulted; /* (node, id, flags, dlc, data) -> queued: the faults, in Python, then submit_at */
 } BusObject;
 
 static void bus_dealloc(BusObject *self) {
     if (self->ready) bus_free(&self->bus);
     Py_XDECREF(self->recorder);
+    Py_XDECREF(self->on_faulted);
+    PyMem_Free(self->targets);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
@@ -58,35 +68,97 @@ static PyObject *bus_detach_method(BusObject *self, PyObject *node) {
     Py_RETURN_NONE;
 }
 
-/* submit(node, arbitration_id, flags, dlc, data) -> queued (False: the controller is full) */
-static PyObject *bus_submit_method(BusObject *self, PyObject *const *args, Py_ssize_t nargs) {
-    if (nargs != 5) {
-        PyErr_SetString(PyExc_TypeError, "submit(node, arbitration_id, flags, dlc, data)");
-        return NULL;
-    }
-    size_t index;
-    if (!node_index(self, args[0], &index)) return NULL;
-    BusFrame frame;
-    frame.id = (uint32_t)PyLong_AsUnsignedLong(args[1]);
-    frame.flags = (unsigned)PyLong_AsUnsignedLong(args[2]);
+/* (node, arbitration_id, flags, dlc, data) from Python into a node index and a frame; 0 with an exception set. */
+static int frame_arguments(BusObject *self, PyObject *const *args, size_t *index, BusFrame *frame) {
+    if (!node_index(self, args[0], index)) return 0;
+    frame->id = (uint32_t)PyLong_AsUnsignedLong(args[1]);
+    frame->flags = (unsigned)PyLong_AsUnsignedLong(args[2]);
     long dlc = PyLong_AsLong(args[3]);
-    if (PyErr_Occurred()) return NULL;
+    if (PyErr_Occurred()) return 0;
     Py_buffer data;
-    if (PyObject_GetBuffer(args[4], &data, PyBUF_SIMPLE) < 0) return NULL;
+    if (PyObject_GetBuffer(args[4], &data, PyBUF_SIMPLE) < 0) return 0;
     int fits = data.len <= 64 && dlc >= 0 && dlc <= 64;
     if (fits) {
-        frame.length = (uint8_t)data.len;
-        frame.dlc = (uint8_t)dlc;
-        memcpy(frame.data, data.buf, (size_t)data.len);
+        frame->length = (uint8_t)data.len;
+        frame->dlc = (uint8_t)dlc;
+        memcpy(frame->data, data.buf, (size_t)data.len);
     }
     PyBuffer_Release(&data);
-    if (!fits) {
-        PyErr_SetString(PyExc_ValueError, "a frame carries at most 64 bytes");
-        return NULL;
+    if (!fits) PyErr_SetString(PyExc_ValueError, "a frame carries at most 64 bytes");
+    return fits;
+}
+
+static int targeted(const BusObject *self, size_t node, uint32_t id) {
+    for (size_t i = 0; i < self->n_targets; i++) {
+        const FaultTarget *target = &self->targets[i];
+        if ((target->node < 0 || (size_t)target->node == node) && (target->id < 0 || (uint32_t)target->id == id))
+            return 1;
     }
-    int queued = bus_submit(&self->bus, index, &frame);
+    return 0;
+}
+
+static int faulted_submit(BusObject *self, size_t node, const BusFrame *frame) {
+    PyObject *result = PyObject_CallFunction(self->on_faulted, "nkIiy#", (Py_ssize_t)node, (unsigned long)frame->id,
+                                             frame->flags, (int)frame->dlc, (const char *)frame->data,
+                                             (Py_ssize_t)frame->length);
+    if (!result) return -1;
+    int queued = PyObject_IsTrue(result);
+    Py_DECREF(result);
+    return queued;
+}
+
+int bus_offer(PyObject *object, size_t node, const BusFrame *frame) {
+    BusObject *self = (BusObject *)object;
+    if (self->n_targets && targeted(self, node, frame->id)) return faulted_submit(self, node, frame);
+    int queued = bus_submit(&self->bus, node, frame);
+    if (queued < 0) PyErr_NoMemory();
+    return queued;
+}
+
+/* submit(node, arbitration_id, flags, dlc, data) -> queued (False: the controller is full); a frame a sender fault
+ * targets goes through the faults first */
+static PyObject *bus_submit_method(BusObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 5) return PyErr_SetString(PyExc_TypeError, "submit(node, arbitration_id, flags, dlc, data)"), NULL;
+    size_t index;
+    BusFrame frame;
+    if (!frame_arguments(self, args, &index, &frame)) return NULL;
+    int queued = bus_offer((PyObject *)self, index, &frame);
+    return queued < 0 ? NULL : PyBool_FromLong(queued);
+}
+
+/* submit_at(node, arbitration_id, flags, dlc, data, ready_ns) -> queued: past the faults, ready from ready_ns */
+static PyObject *bus_submit_at_method(BusObject *self, PyObject *const *args, Py_ssize_t nargs) {
+    if (nargs != 6)
+        return PyErr_SetString(PyExc_TypeError, "submit_at(node, arbitration_id, flags, dlc, data, ready_ns)"), NULL;
+    size_t index;
+    BusFrame frame;
+    if (!frame_arguments(self, args, &index, &frame)) return NULL;
+    long long ready_ns = PyLong_AsLongLong(args[5]);
+    if (ready_ns == -1 && PyErr_Occurred()) return NULL;
+    int queued = bus_submit_at(&self->bus, index, &frame, ready_ns);
     if (queued < 0) return PyErr_NoMemory();
     return PyBool_FromLong(queued);
+}
+
+/* send_faults(targets, on_faulted): the (node or -1, id or -1) pairs the sender faults act on, and the callable
+ * that takes their frames ((node, id, flags, dlc, data) -> queued) */
+static PyObject *bus_send_faults_method(BusObject *self, PyObject *args) {
+    PyObject *targets, *on_faulted;
+    if (!PyArg_ParseTuple(args, "O!O", &PyTuple_Type, &targets, &on_faulted)) return NULL;
+    size_t count = (size_t)PyTuple_GET_SIZE(targets);
+    FaultTarget *table = PyMem_Calloc(count + 1, sizeof(FaultTarget));
+    if (!table) return PyErr_NoMemory();
+    for (size_t i = 0; i < count; i++) {
+        if (!PyArg_ParseTuple(PyTuple_GET_ITEM(targets, i), "lL", &table[i].node, &table[i].id)) {
+            PyMem_Free(table);
+            return NULL;
+        }
+    }
+    PyMem_Free(self->targets);
+    self->targets = table;
+    self->n_targets = count;
+    Py_XSETREF(self->on_faulted, Py_NewRef(on_faulted));
+    Py_RETURN_NONE;
 }
 
 static PyObject *bus_advance_method(BusObject *self, PyObject *until) {
@@ -205,6 +277,10 @@ static PyMethodDef bus_methods[] = {
     {"detach", (PyCFunction)bus_detach_method, METH_O, "detach(node): it leaves the bus"},
     {"submit", (PyCFunction)(void (*)(void))bus_submit_method, METH_FASTCALL,
      "submit(node, arbitration_id, flags, dlc, data) -> queued"},
+    {"submit_at", (PyCFunction)(void (*)(void))bus_submit_at_method, METH_FASTCALL,
+     "submit_at(node, arbitration_id, flags, dlc, data, ready_ns) -> queued (past the sender faults)"},
+    {"send_faults", (PyCFunction)bus_send_faults_method, METH_VARARGS,
+     "send_faults(targets, on_faulted): frames of these (node, id) pairs (-1: any) go to on_faulted"},
     {"advance", (PyCFunction)bus_advance_method, METH_O, "advance(until_ns)"},
     {"drain", (PyCFunction)bus_drain_method, METH_O, "drain(node) -> deliveries, oldest first"},
     {"pop", (PyCFunction)bus_pop_method, METH_O, "pop(node) -> the oldest delivery or None"},

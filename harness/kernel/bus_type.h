@@ -11,4 +11,8 @@ int add_bus_type(PyObject *module);
 /* The C bus inside a harness._kernel.Bus (a TypeError set and NULL for anything else); the object owns it. */
 Bus *bus_of(PyObject *object);
 
+/* Queue a frame on a harness._kernel.Bus as its submit() does (through the sender faults where they target it):
+ * 1 queued, 0 refused, -1 with an exception set. */
+int bus_offer(PyObject *bus, size_t node, const BusFrame *frame);
+
 #endif

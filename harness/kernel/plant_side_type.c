@@ -412,8 +412,8 @@ static int defer_message(PlantSideObject *self, size_t index, BusFrame *frame) {
 }
 
 static int submit(PlantSideObject *self, size_t node, const BusFrame *frame) {
-    int queued = bus_submit(self->bus, node, frame);
-    if (queued < 0) return PyErr_NoMemory(), -1;
+    int queued = bus_offer(self->bus_object, node, frame);   /* through the sender faults that target it */
+    if (queued < 0) return -1;
     self->refused += !queued;
     return 0;
 }
