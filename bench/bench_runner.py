@@ -1,6 +1,7 @@
 """Closed-loop real-time factor of a 60 s Tendril plan at 1 kHz — sensor chain, bus timing model, the reference
-threshold DUT and recording on — its step cost against the bare FMU step, and where each microsecond of a step goes
-(each component's method timed in place). Prints figures; asserts nothing."""
+threshold DUT and recording on — its step cost against the bare FMU step, where each microsecond of a step goes
+(each component's method timed in place), and the same plan with a sender fault and with a wire fault. Prints
+figures; asserts nothing."""
 from __future__ import annotations
 
 import tempfile
@@ -21,6 +22,27 @@ def sixty_second_plan(folder: Path) -> Path:
     path = folder / "bench-60s.toml"
     path.write_text(text)
     return path
+
+
+FAULTS = {   # what a campaign injects (issue 15): a sender fault, on the compiled bus; a wire fault, on the Python one
+    "a 1 % drop on TendonLengths": '[[fault]]\nmessage = "TendonLengths"\nkind = "drop"\nprobability = 0.01\n',
+    "bit errors on the plant's frames (1e-5 per bit)": '[[fault]]\nnode = "plant"\nkind = "bit_errors"\nrate = 1e-5\n',
+}
+
+
+def faulted_plan(folder: Path, fault: str) -> Path:
+    path = folder / "bench-faulted.toml"
+    path.write_text(sixty_second_plan(folder).read_text().replace("[dut]", fault + "\n[dut]", 1))
+    return path
+
+
+def loop_us(plan_path: Path, out_dir: str) -> tuple[float, str]:
+    """The loop's mean step in µs (best of 2) and where the lockstep bus ran."""
+    means = []
+    for _ in range(2):
+        record = Run(load_plan(plan_path), RunOptions(out_dir=out_dir)).execute()
+        means.append(record.timing["step_mean"] * 1e6)
+    return min(means), record.timing["path"]["lockstep_bus"]
 
 
 def bare_fmu_step_us() -> float:
@@ -85,6 +107,8 @@ def main() -> None:
             wall = time.perf_counter() - started
             best = wall if best is None else min(best, wall)
         wall_budget, budget, steps = budgeted_run(plan, folder)
+        faulted = {what: loop_us(faulted_plan(Path(folder), fault), folder) for what, fault in FAULTS.items()}
+        plain_loop, _ = loop_us(plan, folder)
     step_us = best / record.step_count * 1e6
     print(f"closed loop, {DURATION:g} s Tendril plan at 1 kHz (sensor chain, lockstep bus with exact timing, "
           f"reference DUT, BLF + traces): best of 2")
@@ -98,6 +122,10 @@ def main() -> None:
         accounted += per_step
         print(f"  {label:52s} {per_step:7.1f} us")
     print(f"  {'(runner loop itself, not in a component)':52s} {wall_budget / steps * 1e6 - accounted:7.1f} us")
+    print(f"the same plan with faults, the loop's mean step (without faults: {plain_loop:.1f} us = "
+          f"{plain_loop / bare:.1f}x):")
+    for what, (us, bus) in faulted.items():
+        print(f"  {what:52s} {us:7.1f} us = {us / bare:4.1f}x bare   (lockstep bus: {bus})")
 
 
 if __name__ == "__main__":
