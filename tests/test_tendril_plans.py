@@ -84,9 +84,11 @@ def _recalls_at_no_false_alarm(loaded, detectors: tuple[str, ...], taps: list[fl
 
 
 def test_resolution_loss_hits_the_dim_harder_than_the_lvn():
-    """Paper 1 found the LVN losing more at coarse encoders; this plant and these detectors show the opposite, and
-    MODELS.md §3 says why: the DIM's quantisation floor ∝ q_L/(w T_s²) crosses the taps at 100 µm. The paper's own
-    LVN (eq. 6, raw) has nothing to lose in motion: one count per sample is its floor at either resolution."""
+    """A stress test beyond paper 1 (which never coarsened an encoder: its resolution remark compares the Tendril's
+    R = 5 mm with the OctArm's 33 mm at one encoder): at 4× coarser encoders the DIM loses more than the filtered
+    LVN, and MODELS.md §3 says why: the DIM's quantisation floor ∝ q_L/(w T_s²) crosses the taps at 100 µm. The
+    paper's own LVN (eq. 6, raw) has nothing to lose in motion: one count per sample is its floor at either
+    resolution."""
     fine, coarse = load_plan(PLANS / "moving-taps.toml"), load_plan(PLANS / "moving-taps-100um.toml")
     taps = [impact.t for impact in fine.plan.impact]
     detectors = ("dim", "lvn", "lvn_raw")
