@@ -77,7 +77,7 @@ class CompiledPlantSide:
             sensors.compiled_channels(sources),
             publisher.compiled_messages(),
             (codec.frame_id, codec_flags(codec), codec.length, codec.compiled_rows, sync.counter),
-            publisher.deferred_encode, convention.encode_sync, operator_step, trace_arrays, binding)
+            publisher.deferred_encode, convention.encode_sync, operator_step, network.refused, trace_arrays, binding)
         self.traces = traces
         self.step = self._kernel.step
         self.record_row = self._kernel.record_row

@@ -7,19 +7,24 @@ counts and safe state; and the trace rows."""
 from __future__ import annotations
 
 import ctypes
+import gc
 import math
 import random
+import weakref
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import can
+
 from buscontract.codec import CodecError, codecs_for
+from buscontract.frames import frame_io
 from buscontract.e2e import E2ESender
 from buscontract.sync import SyncConvention, SyncSender
 from harness import _kernel
-from harness.bus.faults import seeded_random
+from harness.bus.faults import build_bus_faults, seeded_random
 from harness.bus.network import LockstepNetwork
 from harness.bus.plant_nodes import ActuatorReceiver, SensorPublisher
 from harness.robot import find_robot
@@ -31,15 +36,30 @@ MS = 1_000_000
 SYNC = SyncConvention.for_robot("tendril")
 
 
-def _chain_kernel(chain: SensorChain, outputs) -> _kernel.PlantSide:
-    """A PlantSide with only a sensor chain (and SYNC, which it always sends) on a bus of its own."""
-    bus = _kernel.Bus(1e6, 1e6, 10 * MS, 1)
-    plant, sync = bus.add_node(False), bus.add_node(False)
-    codec = SYNC.sync
-    return _kernel.PlantSide(bus, plant, sync, ctypes.addressof(outputs), len(outputs), None,
-                             chain.compiled_channels(range(len(outputs))), (),
-                             (codec.frame_id, 0, codec.length, codec.compiled_rows, 0),
-                             None, SYNC.encode_sync, None, None, outputs)
+def _never_refused(node, arbitration_id):
+    raise AssertionError(f"node {node} refused 0x{arbitration_id:X}: this test never fills a queue")
+
+
+class _ChainKernel:
+    """A PlantSide with only a sensor chain (and SYNC, which it always sends) on a bus of its own, the bus run on
+    with each step so that SYNC never fills its queue."""
+
+    def __init__(self, chain: SensorChain, outputs):
+        self.bus = _kernel.Bus(1e6, 1e6, 10 * MS, 1)
+        plant, sync = self.bus.add_node(False), self.bus.add_node(False)
+        codec = SYNC.sync
+        self.kernel = _kernel.PlantSide(self.bus, plant, sync, ctypes.addressof(outputs), len(outputs), None,
+                                        chain.compiled_channels(range(len(outputs))), (),
+                                        (codec.frame_id, 0, codec.length, codec.compiled_rows, 0),
+                                        None, SYNC.encode_sync, None, _never_refused, None, outputs)
+
+    def step(self, t_ns: int) -> None:
+        self.bus.advance(t_ns)
+        self.kernel.step(t_ns)
+
+    @property
+    def measured(self) -> tuple[float, ...]:
+        return self.kernel.measured
 
 
 def test_every_registered_kind_has_a_compiled_form():
@@ -62,7 +82,7 @@ def test_random_streams_draw_as_python_does(seed, name, before, draws):
     element.rng.setstate(reference.getstate())
     chain.elements[0] = [element]
     outputs = (ctypes.c_double * 1)()
-    kernel = _chain_kernel(chain, outputs)
+    kernel = _ChainKernel(chain, outputs)
     for n in range(draws):
         kernel.step(n * MS)
         assert kernel.measured[0] == reference.gauss(0.0, 1.0), n
@@ -127,7 +147,7 @@ def test_the_compiled_chain_samples_as_the_reference(chain, signal, steps):
     spec, faults, seed = chain
     reference, compiled = SensorChain(spec, faults, seed), SensorChain(spec, faults, seed)
     outputs = (ctypes.c_double * 2)()
-    kernel = _chain_kernel(compiled, outputs)
+    kernel = _ChainKernel(compiled, outputs)
     measured = [0.0, 0.0]
     for n in range(steps):
         t_ns = n * MS
@@ -189,7 +209,8 @@ def test_the_compiled_frames_are_the_reference_frames(rows, dropouts, refused, o
                                tuple((i, ()) for i in range(len(outputs))),
                                compiled.compiled_messages(),
                                (codec.frame_id, 0, codec.length, codec.compiled_rows, 0),
-                               compiled.deferred_encode, SYNC.encode_sync, operator, None, outputs)
+                               compiled.deferred_encode, SYNC.encode_sync, operator, network.refused, None,
+                               outputs)
     sync = SyncSender(SYNC)
     for step, channel in dropouts:
         if step < len(rows):
@@ -217,7 +238,6 @@ def test_the_compiled_frames_are_the_reference_frames(rows, dropouts, refused, o
         network.advance(t_ns + MS - 1)
         assert [(i, f, bytes(d)) for i, f, d in monitor.drain_frames()] == sorted(expected, key=lambda e: e[0]), n
         reference.bus.frames = []
-    assert kernel.refused == 0
 
 
 def test_trace_rows_are_the_recorders_rows():
@@ -231,7 +251,8 @@ def test_trace_rows_are_the_recorders_rows():
     kernel = _kernel.PlantSide(bus, bus.add_node(False), bus.add_node(False), ctypes.addressof(outputs), 3, None,
                                compiled.compiled_channels([0, 1]), (),
                                (codec.frame_id, 0, codec.length, codec.compiled_rows, 0), None, SYNC.encode_sync,
-                               None, (arrays.time, arrays.truth, arrays.measured, arrays.diag, 5, 2), outputs)
+                               None, _never_refused, (arrays.time, arrays.truth, arrays.measured, arrays.diag, 5, 2),
+                               outputs)
     measured = [0.0, 0.0]
     for n, diag in enumerate([(1.0, 2), None, (math.nan, -1)]):
         outputs[0] = 0.1 * n
@@ -283,7 +304,7 @@ def test_the_compiled_receiver_takes_commands_as_the_reference(steps, actuation)
                 ctypes.addressof(outputs), len(outputs),
                 (ctypes.addressof(inputs), len(inputs), receiver.compiled_accepted(), receiver.timeout_ns, receiver),
                 (), (), (SYNC.sync.frame_id, 0, SYNC.sync.length, SYNC.sync.compiled_rows, 0), None,
-                SYNC.encode_sync, None, None, outputs)
+                SYNC.encode_sync, None, network.refused, None, outputs)
         sender = E2ESender(codec)
         trace = []
         for n, frames in enumerate(steps):
@@ -308,3 +329,77 @@ def test_the_compiled_receiver_takes_commands_as_the_reference(steps, actuation)
             trace.append(tuple(inputs))
         runs.append((trace, dict(receiver.rejected), dict(receiver.lost), receiver.command_timeouts))
     assert runs[1] == runs[0]
+
+
+def _sync_only(network):
+    outputs = (ctypes.c_double * 1)()
+    codec = SYNC.sync
+    return _kernel.PlantSide(network.core, network.node_index("plant"), network.node_index("sync"),
+                             ctypes.addressof(outputs), 1, None, (), (),
+                             (codec.frame_id, 0, codec.length, codec.compiled_rows, 0), None, SYNC.encode_sync, None,
+                             network.refused, None, outputs)
+
+
+def test_a_full_queue_raises_what_the_nodes_endpoint_raises():
+    """With the bus never advanced, SYNC fills the sync node's 256-frame queue: the compiled plant side raises the
+    endpoint's own CanOperationError at the same frame as the Python path (a delay fault can do this in a run)."""
+    outcomes = []
+    for compiled in (False, True):
+        network = LockstepNetwork(compiled=True)
+        for name in ("plant", "sync"):
+            network.attach(name)
+        kernel = _sync_only(network)
+        sync, (send, _) = SyncSender(SYNC), frame_io(network.attach("sync-python"))
+        with pytest.raises(can.CanOperationError) as raised:
+            for n in range(1000):
+                if compiled:
+                    kernel.step(n * MS)
+                else:
+                    send(SYNC.sync.frame_id, sync.frame(n * MS)[1], 0)
+        outcomes.append((n, str(raised.value).replace("sync-python", "sync")))
+    assert outcomes[0] == outcomes[1] == (256, "lockstep:sync: transmit queue full, frame 0x20 refused")
+
+
+def test_sync_time_past_two_to_the_53_ns_is_encoded_exactly():
+    """Past 2^53 ns (104 days) a double no longer holds every ns: SYNC goes to the reference encoder (the frames
+    are caught as they are queued, through the bus's sender-fault hook)."""
+    network = LockstepNetwork(compiled=True)
+    for name in ("plant", "sync"):
+        network.attach(name)
+    kernel = _sync_only(network)
+    queued = []
+    network.core.send_faults(((-1, SYNC.sync.frame_id),), lambda *frame: queued.append(frame) or True)
+    times = (2**53 - 1, 2**53, 2**53 + 1, 2**59 + 3)
+    for t_ns in times:
+        kernel.step(t_ns)
+    assert [SYNC.decode_sync(frame[4]).time_ns for frame in queued] == list(times)
+
+
+def test_misuse_of_the_compiled_types_is_an_error_not_a_crash():
+    with pytest.raises(RuntimeError, match="not configured"):
+        _kernel.PlantSide.__new__(_kernel.PlantSide).step(0)
+    with pytest.raises(RuntimeError, match="not configured"):
+        _kernel.PlantSide.__new__(_kernel.PlantSide).record_row(0, 0.0, None)
+    bus = _kernel.Bus(1e6, 1e6, 10 * MS, 1)
+    with pytest.raises(RuntimeError, match="initialised once"):
+        bus.__init__(1e6, 1e6, 10 * MS, 1)
+
+
+def test_a_bus_in_a_cycle_with_its_fault_callback_is_collected():
+    """A network's compiled bus holds the network's fault callback, and the network the bus: the bus takes part in
+    garbage collection, so a campaign's faulted runs do not leak their buses."""
+
+    class Owner:
+        def __init__(self):
+            self.core = _kernel.Bus(1e6, 1e6, 10 * MS, 1)
+            self.core.add_node(False)
+            self.core.send_faults(((-1, 0x200),), self.faulted)
+
+        def faulted(self, *frame):
+            return True
+
+    owner = Owner()
+    alive = weakref.ref(owner)
+    del owner
+    gc.collect()
+    assert alive() is None

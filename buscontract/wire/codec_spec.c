@@ -6,7 +6,7 @@
 
 int codec_read_spec(PyObject *row, SignalSpec *spec) {
     int conversion;
-    if (!PyArg_ParseTuple(row, "ppiippidddd|p", &spec->big_space, &spec->is_signed, &spec->shift, &spec->length,
+    if (!PyArg_ParseTuple(row, "ppiippidddd", &spec->big_space, &spec->is_signed, &spec->shift, &spec->length,
                           &spec->is_float, &spec->clamp, &conversion, &spec->scale, &spec->offset, &spec->low,
                           &spec->high))
         return -1;

@@ -28,7 +28,7 @@ class LockstepBus(FrameEndpoint, can.BusABC):
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         if not self._network.submit(self._node.name, msg):
-            raise can.CanOperationError(f"lockstep:{self._node.name}: transmit queue full, frame 0x{msg.arbitration_id:X} refused")
+            raise self._network.queue_full(self._node.name, msg.arbitration_id)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         core = self._network._core
@@ -52,8 +52,7 @@ class LockstepBus(FrameEndpoint, can.BusABC):
     def send_frame(self, arbitration_id: int, data: bytes, flags: int = 0) -> None:
         """Queue one frame (buscontract.frames): on the compiled bus no can.Message is made."""
         if not self._network.submit_frame(self._node.name, arbitration_id, flags, data):
-            raise can.CanOperationError(f"lockstep:{self._node.name}: transmit queue full, frame "
-                                        f"0x{arbitration_id:X} refused")
+            raise self._network.queue_full(self._node.name, arbitration_id)
 
     def drain_frames(self) -> list[Frame]:
         """Every frame delivered so far as (arbitration_id, flags, data), oldest first."""

@@ -263,6 +263,15 @@ class LockstepNetwork:
             rows += [(node, frame_id) for frame_id in ([-1] if target.ids is None else sorted(target.ids))]
         return tuple(rows)
 
+    @staticmethod
+    def queue_full(name: str, arbitration_id: int) -> can.CanOperationError:
+        """What node `name`'s endpoint raises when its controller's transmit queue refuses a frame."""
+        return can.CanOperationError(f"lockstep:{name}: transmit queue full, frame 0x{arbitration_id:X} refused")
+
+    def refused(self, index: int, arbitration_id: int) -> None:
+        """A compiled sender's frame the queue of node `index` refused: raise what its endpoint raises."""
+        raise self.queue_full(self._names_by_index[index], arbitration_id)
+
     def _faulted_submit(self, index: int, arbitration_id: int, flags: int, dlc: int, data: bytes) -> bool:
         """A frame the compiled bus holds back for the sender faults: through them, then onto the C queue with
         each one's delay."""

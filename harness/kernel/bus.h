@@ -11,7 +11,7 @@
 
 #include "blf.h"
 
-enum { FRAME_EXTENDED = 1, FRAME_REMOTE = 2, FRAME_FD = 4, FRAME_BRS = 8, FRAME_ESI = 16 };
+enum { FRAME_EXTENDED = 1, FRAME_REMOTE = 2, FRAME_FD = 4, FRAME_BRS = 8, FRAME_ESI = 16, FRAME_ERROR = 32 };
 
 #define BUS_TX_QUEUE_LIMIT 256 /* network.py's TX_QUEUE_LIMIT */
 

@@ -20,7 +20,21 @@ typedef struct {
     PyObject *on_faulted; /* (node, id, flags, dlc, data) -> queued: the faults, in Python, then submit_at */
 } BusObject;
 
+static int bus_traverse(BusObject *self, visitproc visit, void *arg) {
+    Py_VISIT(self->recorder);
+    Py_VISIT(self->on_faulted);
+    return 0;
+}
+
+/* Breaks the cycle a sender fault's callback makes (the network holds this bus, the callback the network). */
+static int bus_clear(BusObject *self) {
+    Py_CLEAR(self->on_faulted);
+    self->n_targets = 0;
+    return 0;                 /* the recorder stays: frames still in flight are logged into it */
+}
+
 static void bus_dealloc(BusObject *self) {
+    PyObject_GC_UnTrack(self);
     if (self->ready) bus_free(&self->bus);
     Py_XDECREF(self->recorder);
     Py_XDECREF(self->on_faulted);
@@ -39,7 +53,10 @@ static int bus_object_init(BusObject *self, PyObject *args, PyObject *kwargs) {
         PyErr_SetString(PyExc_ValueError, "Bus: bitrates and the load window must be positive");
         return -1;
     }
-    if (self->ready) bus_free(&self->bus);
+    if (self->ready) {   /* a PlantSide may hold this bus's C state: it is made once */
+        PyErr_SetString(PyExc_RuntimeError, "Bus is initialised once");
+        return -1;
+    }
     bus_init(&self->bus, bitrate, data_bitrate, window_ns, channel);
     self->ready = 1;
     return 0;
@@ -57,7 +74,9 @@ static int node_index(BusObject *self, PyObject *object, size_t *index) {
 }
 
 static PyObject *bus_add_node_method(BusObject *self, PyObject *receive_own) {
-    long index = bus_add_node(&self->bus, PyObject_IsTrue(receive_own) == 1);
+    int own = PyObject_IsTrue(receive_own);
+    if (own < 0) return NULL;
+    long index = bus_add_node(&self->bus, own);
     return index < 0 ? PyErr_NoMemory() : PyLong_FromLong(index);
 }
 
@@ -71,10 +90,14 @@ static PyObject *bus_detach_method(BusObject *self, PyObject *node) {
 /* (node, arbitration_id, flags, dlc, data) from Python into a node index and a frame; 0 with an exception set. */
 static int frame_arguments(BusObject *self, PyObject *const *args, size_t *index, BusFrame *frame) {
     if (!node_index(self, args[0], index)) return 0;
-    frame->id = (uint32_t)PyLong_AsUnsignedLong(args[1]);
-    frame->flags = (unsigned)PyLong_AsUnsignedLong(args[2]);
+    unsigned long id = PyLong_AsUnsignedLong(args[1]);
+    if (PyErr_Occurred()) return 0;
+    unsigned long flags = PyLong_AsUnsignedLong(args[2]);
+    if (PyErr_Occurred()) return 0;
     long dlc = PyLong_AsLong(args[3]);
     if (PyErr_Occurred()) return 0;
+    frame->id = (uint32_t)id;
+    frame->flags = (unsigned)flags;
     Py_buffer data;
     if (PyObject_GetBuffer(args[4], &data, PyBUF_SIMPLE) < 0) return 0;
     int fits = data.len <= 64 && dlc >= 0 && dlc <= 64;
@@ -303,10 +326,12 @@ static PyTypeObject BusType = {
     .tp_name = "harness._kernel.Bus",
     .tp_doc = "The fault-free lockstep CAN bus (bus.c).",
     .tp_basicsize = sizeof(BusObject),
-    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_GC,
     .tp_new = PyType_GenericNew,
     .tp_init = (initproc)bus_object_init,
     .tp_dealloc = (destructor)bus_dealloc,
+    .tp_traverse = (traverseproc)bus_traverse,
+    .tp_clear = (inquiry)bus_clear,
     .tp_methods = bus_methods,
     .tp_getset = bus_getset,
 };

@@ -40,7 +40,7 @@ typedef struct {
     Py_buffer trace_time, trace_truth, trace_measured, trace_diag;
     int has_traces;
     Py_ssize_t rows, n_diag;
-    long refused;                    /* frames a full controller queue refused */
+    PyObject *on_refused;            /* (node, id): raises as the node's endpoint does when its queue is full */
     AcceptedMessage *accepted;       /* the command messages the receiver takes */
     size_t n_accepted;
     double *inputs;                  /* the plant binding's input buffer */
@@ -53,7 +53,7 @@ typedef struct {
 } PlantSideObject;
 
 static void free_channels(PlantSideObject *self) {
-    for (size_t i = 0; i < self->n_channels; i++) {
+    for (size_t i = 0; self->channels && i < self->n_channels; i++) {
         for (size_t k = 0; k < self->channels[i].n_elements; k++) {
             PyMem_Free(self->channels[i].elements[k].history);
             PyMem_Free(self->channels[i].elements[k].overrides);
@@ -69,7 +69,7 @@ static void free_message(PublishedMessage *message) {
 }
 
 static void free_accepted(PlantSideObject *self) {
-    for (size_t i = 0; i < self->n_accepted; i++) {
+    for (size_t i = 0; self->accepted && i < self->n_accepted; i++) {
         PyMem_Free(self->accepted[i].signals);
         PyMem_Free(self->accepted[i].targets);
         PyMem_Free(self->accepted[i].positions);
@@ -77,11 +77,34 @@ static void free_accepted(PlantSideObject *self) {
     PyMem_Free(self->accepted);
 }
 
+static int plant_side_traverse(PlantSideObject *self, visitproc visit, void *arg) {
+    Py_VISIT(self->bus_object);
+    Py_VISIT(self->defer_message);
+    Py_VISIT(self->defer_sync);
+    Py_VISIT(self->before_sync);
+    Py_VISIT(self->on_refused);
+    Py_VISIT(self->receiver);
+    Py_VISIT(self->keep);
+    return 0;
+}
+
+static int plant_side_clear(PlantSideObject *self) {
+    Py_CLEAR(self->bus_object);     /* first: a cleared PlantSide is no longer configured, step() refuses */
+    Py_CLEAR(self->defer_message);
+    Py_CLEAR(self->defer_sync);
+    Py_CLEAR(self->before_sync);
+    Py_CLEAR(self->on_refused);
+    Py_CLEAR(self->receiver);
+    Py_CLEAR(self->keep);
+    return 0;
+}
+
 static void plant_side_dealloc(PlantSideObject *self) {
+    PyObject_GC_UnTrack(self);
+    plant_side_clear(self);
     free_channels(self);
     free_accepted(self);
-    Py_XDECREF(self->receiver);
-    for (size_t i = 0; i < self->n_messages; i++) free_message(&self->messages[i]);
+    for (size_t i = 0; self->messages && i < self->n_messages; i++) free_message(&self->messages[i]);
     PyMem_Free(self->messages);
     free_message(&self->sync);
     PyMem_Free(self->measured);
@@ -91,11 +114,6 @@ static void plant_side_dealloc(PlantSideObject *self) {
         PyBuffer_Release(&self->trace_measured);
         PyBuffer_Release(&self->trace_diag);
     }
-    Py_XDECREF(self->bus_object);
-    Py_XDECREF(self->defer_message);
-    Py_XDECREF(self->defer_sync);
-    Py_XDECREF(self->before_sync);
-    Py_XDECREF(self->keep);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
@@ -113,7 +131,12 @@ static int read_stream(PyObject *state, RandomStream *stream) {
         return -1;
     }
     for (int i = 0; i < MT_WORDS; i++) stream->state[i] = (uint32_t)PyLong_AsUnsignedLong(PyTuple_GET_ITEM(words, i));
-    stream->index = (int)PyLong_AsLong(PyTuple_GET_ITEM(words, MT_WORDS));
+    long index = PyLong_AsLong(PyTuple_GET_ITEM(words, MT_WORDS));
+    if (index < 0 || index > MT_WORDS) {
+        if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "a random stream's index is 0..624");
+        return -1;
+    }
+    stream->index = (int)index;
     stream->has_gauss_next = gauss_next != Py_None;
     stream->gauss_next = stream->has_gauss_next ? PyFloat_AsDouble(gauss_next) : 0.0;
     return PyErr_Occurred() ? -1 : 0;
@@ -165,10 +188,11 @@ static int read_element(PyObject *row, SensorElement *element) {
 
 /* (source output index, elements) per channel */
 static int read_channels(PlantSideObject *self, PyObject *rows) {
-    self->n_channels = (size_t)PyTuple_GET_SIZE(rows);
-    self->channels = PyMem_Calloc(self->n_channels + 1, sizeof(SensorChannel));
-    self->measured = PyMem_Calloc(self->n_channels + 1, sizeof(double));
+    size_t count = (size_t)PyTuple_GET_SIZE(rows);
+    self->channels = PyMem_Calloc(count + 1, sizeof(SensorChannel));
+    self->measured = PyMem_Calloc(count + 1, sizeof(double));
     if (!self->channels || !self->measured) return PyErr_NoMemory(), -1;
+    self->n_channels = count;
     for (size_t i = 0; i < self->n_channels; i++) {
         SensorChannel *channel = &self->channels[i];
         PyObject *elements;
@@ -177,17 +201,19 @@ static int read_channels(PlantSideObject *self, PyObject *rows) {
         channel->elements = PyMem_Calloc((size_t)PyTuple_GET_SIZE(elements) + 1, sizeof(SensorElement));
         if (!channel->elements) return PyErr_NoMemory(), -1;
         for (Py_ssize_t k = 0; k < PyTuple_GET_SIZE(elements); k++) {
+            channel->n_elements += 1;   /* counted first: a half-read element's buffers are freed with it */
             if (read_element(PyTuple_GET_ITEM(elements, k), &channel->elements[k]) < 0) return -1;
-            channel->n_elements += 1;
         }
     }
     return 0;
 }
 
 static int read_signals(PyObject *rows, PublishedMessage *message) {
-    message->n_signals = (size_t)PyTuple_GET_SIZE(rows);
-    message->signals = PyMem_Calloc(message->n_signals + 1, sizeof(SignalSpec));
+    size_t count = (size_t)PyTuple_GET_SIZE(rows);
+    if (count > PUBLISHER_MAX_SIGNALS) return PyErr_SetString(PyExc_ValueError, "a message has at most 512 signals"), -1;
+    message->signals = PyMem_Calloc(count + 1, sizeof(SignalSpec));
     if (!message->signals) return PyErr_NoMemory(), -1;
+    message->n_signals = count;
     for (size_t i = 0; i < message->n_signals; i++) {
         if (codec_read_spec(PyTuple_GET_ITEM(rows, i), &message->signals[i]) < 0) return -1;
     }
@@ -222,16 +248,19 @@ static int read_message(PlantSideObject *self, PyObject *row, PublishedMessage *
             return PyErr_SetString(PyExc_IndexError, "a message's source is not a measured channel"), -1;
     }
     size_t managed = (message->counter_index >= 0) + (message->crc_index >= 0);
-    if (message->n_sources + managed != message->n_signals)
-        return PyErr_SetString(PyExc_ValueError, "a message's sources and signals do not match"), -1;
+    if (message->n_sources + managed != message->n_signals || message->counter_index >= (int)message->n_signals
+        || message->crc_index >= (int)message->n_signals
+        || (message->counter_index >= 0 && message->counter_index == message->crc_index))
+        return PyErr_SetString(PyExc_ValueError, "a message's sources, counter and checksum do not fit its signals"), -1;
     return 0;
 }
 
 static int read_messages(PlantSideObject *self, PyObject *rows) {
-    self->n_messages = (size_t)PyTuple_GET_SIZE(rows);
-    self->messages = PyMem_Calloc(self->n_messages + 1, sizeof(PublishedMessage));
+    size_t count = (size_t)PyTuple_GET_SIZE(rows);
+    self->messages = PyMem_Calloc(count + 1, sizeof(PublishedMessage));
     if (!self->messages) return PyErr_NoMemory(), -1;
-    for (size_t i = 0; i < self->n_messages; i++) {
+    self->n_messages = count;
+    for (size_t i = 0; i < count; i++) {
         if (read_message(self, PyTuple_GET_ITEM(rows, i), &self->messages[i]) < 0) return -1;
     }
     return 0;
@@ -281,9 +310,10 @@ static int read_accepted(PlantSideObject *self, PyObject *row, AcceptedMessage *
     if (length < 0 || length > 64 || message->crc_byte >= length || PyTuple_GET_SIZE(targets) != PyTuple_GET_SIZE(positions))
         return PyErr_SetString(PyExc_ValueError, "a command message of 0..64 bytes, one position per target"), -1;
     PublishedMessage layout = {0};
-    if (read_signals(signals, &layout) < 0) return -1;
-    message->signals = layout.signals;
+    int read = read_signals(signals, &layout);
+    message->signals = layout.signals;     /* owned by the message even when the read failed half-way */
     message->n_signals = layout.n_signals;
+    if (read < 0) return -1;
     if (message->counter_index >= (int)message->n_signals)
         return PyErr_SetString(PyExc_IndexError, "a command message's counter is not one of its signals"), -1;
     message->n_targets = (size_t)PyTuple_GET_SIZE(targets);
@@ -296,17 +326,20 @@ static int read_receiver(PlantSideObject *self, PyObject *row) {
     PyObject *accepted, *receiver;
     unsigned long long inputs;
     long long timeout_ns;
-    if (!PyArg_ParseTuple(row, "KnO!LO", &inputs, &self->n_inputs, &PyTuple_Type, &accepted, &timeout_ns, &receiver))
+    Py_ssize_t n_inputs;
+    if (!PyArg_ParseTuple(row, "KnO!LO", &inputs, &n_inputs, &PyTuple_Type, &accepted, &timeout_ns, &receiver))
         return -1;
-    if (!inputs || timeout_ns <= 0)
+    if (!inputs || n_inputs < 0 || timeout_ns <= 0)
         return PyErr_SetString(PyExc_ValueError, "the receiver: the input buffer and a positive timeout"), -1;
+    self->n_inputs = (size_t)n_inputs;
     self->inputs = (double *)(uintptr_t)inputs;
     self->timeout_ns = timeout_ns;
     self->receiver = Py_NewRef(receiver);
-    self->n_accepted = (size_t)PyTuple_GET_SIZE(accepted);
-    self->accepted = PyMem_Calloc(self->n_accepted + 1, sizeof(AcceptedMessage));
+    size_t count = (size_t)PyTuple_GET_SIZE(accepted);
+    self->accepted = PyMem_Calloc(count + 1, sizeof(AcceptedMessage));
     if (!self->accepted) return PyErr_NoMemory(), -1;
-    for (size_t i = 0; i < self->n_accepted; i++) {
+    self->n_accepted = count;
+    for (size_t i = 0; i < count; i++) {
         if (read_accepted(self, PyTuple_GET_ITEM(accepted, i), &self->accepted[i]) < 0) return -1;
     }
     return 0;
@@ -343,25 +376,32 @@ no_truth:
 }
 
 /* PlantSide(bus, plant_node, sync_node, outputs_address, n_outputs, receiver or None, channels, messages, sync,
- *           defer_message, defer_sync, before_sync, traces, keep) */
+ *           defer_message, defer_sync, before_sync, on_refused, traces, keep) */
 static int plant_side_init(PlantSideObject *self, PyObject *args, PyObject *kwargs) {
     (void)kwargs;
-    PyObject *bus, *receiver, *channels, *messages, *sync, *defer_message, *defer_sync, *before_sync, *traces, *keep;
+    PyObject *bus, *receiver, *channels, *messages, *sync, *defer_message, *defer_sync, *before_sync, *on_refused;
+    PyObject *traces, *keep;
     unsigned long long outputs;
+    Py_ssize_t plant_node, sync_node, n_outputs;
     if (self->bus_object) return PyErr_SetString(PyExc_RuntimeError, "PlantSide is configured once"), -1;
-    if (!PyArg_ParseTuple(args, "OnnKnOO!O!O!OOOOO", &bus, &self->plant_node, &self->sync_node, &outputs,
-                          &self->n_outputs, &receiver, &PyTuple_Type, &channels, &PyTuple_Type, &messages, &PyTuple_Type, &sync,
-                          &defer_message, &defer_sync, &before_sync, &traces, &keep))
+    if (!PyArg_ParseTuple(args, "OnnKnOO!O!O!OOOOOO", &bus, &plant_node, &sync_node, &outputs, &n_outputs, &receiver,
+                          &PyTuple_Type, &channels, &PyTuple_Type, &messages, &PyTuple_Type, &sync, &defer_message,
+                          &defer_sync, &before_sync, &on_refused, &traces, &keep))
         return -1;
     self->bus = bus_of(bus);
     if (!self->bus) return -1;
-    if (self->plant_node >= self->bus->n_nodes || self->sync_node >= self->bus->n_nodes || !outputs)
+    if (plant_node < 0 || sync_node < 0 || (size_t)plant_node >= self->bus->n_nodes
+        || (size_t)sync_node >= self->bus->n_nodes || !outputs || n_outputs < 0)
         return PyErr_SetString(PyExc_ValueError, "PlantSide: two nodes of the bus and the output buffer"), -1;
+    self->plant_node = (size_t)plant_node;
+    self->sync_node = (size_t)sync_node;
+    self->n_outputs = (size_t)n_outputs;
     self->bus_object = Py_NewRef(bus);
     self->outputs = (const double *)(uintptr_t)outputs;
     self->defer_message = Py_NewRef(defer_message);
     self->defer_sync = Py_NewRef(defer_sync);
     self->before_sync = Py_NewRef(before_sync);
+    self->on_refused = Py_NewRef(on_refused);
     self->keep = Py_NewRef(keep);
     if (read_channels(self, channels) < 0 || read_messages(self, messages) < 0 || read_sync(self, sync) < 0)
         return -1;
@@ -393,11 +433,18 @@ static int deferred_payload(PyObject *payload, BusFrame *frame) {
     return 0;
 }
 
+static PyObject *float_tuple(const double *values, const size_t *indices, size_t count) {
+    PyObject *tuple = PyTuple_New((Py_ssize_t)count);
+    for (size_t i = 0; tuple && i < count; i++) {
+        PyObject *value = PyFloat_FromDouble(values[indices ? indices[i] : i]);
+        if (!value) Py_CLEAR(tuple);
+        else PyTuple_SET_ITEM(tuple, (Py_ssize_t)i, value);
+    }
+    return tuple;
+}
+
 static PyObject *physical_values(const PlantSideObject *self, const PublishedMessage *message) {
-    PyObject *values = PyTuple_New((Py_ssize_t)message->n_sources);
-    for (size_t i = 0; values && i < message->n_sources; i++)
-        PyTuple_SET_ITEM(values, (Py_ssize_t)i, PyFloat_FromDouble(self->measured[message->sources[i]]));
-    return values;
+    return float_tuple(self->measured, message->sources, message->n_sources);
 }
 
 static int defer_message(PlantSideObject *self, size_t index, BusFrame *frame) {
@@ -411,11 +458,17 @@ static int defer_message(PlantSideObject *self, size_t index, BusFrame *frame) {
     return deferred_payload(payload, frame);
 }
 
+/* Queue a frame as the node's endpoint does (through the sender faults that target it); a full queue raises what
+ * the endpoint raises. */
 static int submit(PlantSideObject *self, size_t node, const BusFrame *frame) {
-    int queued = bus_offer(self->bus_object, node, frame);   /* through the sender faults that target it */
-    if (queued < 0) return -1;
-    self->refused += !queued;
-    return 0;
+    int queued = bus_offer(self->bus_object, node, frame);
+    if (queued != 0) return queued < 0 ? -1 : 0;
+    PyObject *result = PyObject_CallFunction(self->on_refused, "nk", (Py_ssize_t)node, (unsigned long)frame->id);
+    if (result) {
+        Py_DECREF(result);
+        PyErr_SetString(PyExc_RuntimeError, "on_refused returned: a refused frame must raise");
+    }
+    return -1;
 }
 
 static int publish(PlantSideObject *self, int64_t now_ns) {
@@ -435,7 +488,7 @@ static int send_sync(PlantSideObject *self, int64_t now_ns) {
     PublishedMessage *sync = &self->sync;
     double raws[SYNC_SIGNALS] = {(double)sync->counter, (double)now_ns};
     BusFrame frame;
-    if ((double)now_ns > EXACT_INTEGERS || raw_frame(sync->id, sync->flags, sync->signals, sync->n_signals,
+    if (now_ns > (INT64_C(1) << 53) || raw_frame(sync->id, sync->flags, sync->signals, sync->n_signals,
                                                      sync->length, raws, &frame) != PUBLISH_OK) {
         frame.id = sync->id;
         frame.flags = sync->flags;
@@ -473,7 +526,7 @@ static AcceptedMessage *accepted_of(PlantSideObject *self, uint32_t id, size_t *
 static int take_command(PlantSideObject *self, const BusFrame *frame, int64_t now_ns) {
     size_t index;
     AcceptedMessage *message = accepted_of(self, frame->id, &index);
-    if (!message || frame->flags & FRAME_REMOTE) return 0;
+    if (!message || frame->flags & (FRAME_REMOTE | FRAME_ERROR)) return 0;
     unsigned lost;
     CheckStatus status = accepted_check(message, frame->data, frame->length, &lost);
     if (status >= CHECK_FROZEN) return call_receiver(self, "note_rejected", "(nsL)", (Py_ssize_t)index,
@@ -512,7 +565,14 @@ static int call_before_sync(PlantSideObject *self, PyObject *now) {
 
 /* step(t_ns) -> the SYNC counter sent: the commands delivered, sensor chain, the sensor frames due,
  * before_sync(t_ns), SYNC, all queued at the bus's time */
+static int configured(const PlantSideObject *self) {
+    if (self->bus_object) return 1;
+    PyErr_SetString(PyExc_RuntimeError, "PlantSide is not configured (its __init__ did not run or failed)");
+    return 0;
+}
+
 static PyObject *plant_side_step(PlantSideObject *self, PyObject *argument) {
+    if (!configured(self)) return NULL;
     long long now_ns = PyLong_AsLongLong(argument);
     if (now_ns == -1 && PyErr_Occurred()) return NULL;
     if (receive_commands(self, now_ns) < 0) return NULL;
@@ -539,9 +599,11 @@ static int copy_diag(PlantSideObject *self, double *row, PyObject *diag) {
 /* record_row(n, t_s, diag or None): row n of the traces, as TraceRecorder.record writes it */
 static PyObject *plant_side_record_row(PlantSideObject *self, PyObject *const *args, Py_ssize_t nargs) {
     if (nargs != 3) return PyErr_SetString(PyExc_TypeError, "record_row(n, t_s, diag)"), NULL;
+    if (!configured(self)) return NULL;
     Py_ssize_t n = PyLong_AsSsize_t(args[0]);
+    if (n == -1 && PyErr_Occurred()) return NULL;
     double t_s = PyFloat_AsDouble(args[1]);
-    if (PyErr_Occurred()) return NULL;
+    if (t_s == -1.0 && PyErr_Occurred()) return NULL;
     if (!self->has_traces || n < 0 || n >= self->trace_time.len / (Py_ssize_t)sizeof(double))
         return PyErr_SetString(PyExc_IndexError, "no such trace row"), NULL;
     ((double *)self->trace_time.buf)[n] = t_s;
@@ -557,20 +619,13 @@ static PyObject *plant_side_record_row(PlantSideObject *self, PyObject *const *a
 
 static PyObject *plant_side_measured(PlantSideObject *self, void *closure) {
     (void)closure;
-    PyObject *values = PyTuple_New((Py_ssize_t)self->n_channels);
-    for (size_t i = 0; values && i < self->n_channels; i++)
-        PyTuple_SET_ITEM(values, (Py_ssize_t)i, PyFloat_FromDouble(self->measured[i]));
-    return values;
+    if (!configured(self)) return NULL;
+    return float_tuple(self->measured, NULL, self->n_channels);
 }
 
 static PyObject *plant_side_rows(PlantSideObject *self, void *closure) {
     (void)closure;
     return PyLong_FromSsize_t(self->rows);
-}
-
-static PyObject *plant_side_refused(PlantSideObject *self, void *closure) {
-    (void)closure;
-    return PyLong_FromLong(self->refused);
 }
 
 static PyMethodDef plant_side_methods[] = {
@@ -585,7 +640,6 @@ static PyMethodDef plant_side_methods[] = {
 static PyGetSetDef plant_side_getset[] = {
     {"measured", (getter)plant_side_measured, NULL, "the last sample of every channel", NULL},
     {"rows", (getter)plant_side_rows, NULL, "trace rows written (the highest row + 1)", NULL},
-    {"refused", (getter)plant_side_refused, NULL, "frames a full controller queue refused", NULL},
     {NULL, NULL, NULL, NULL, NULL},
 };
 
@@ -594,10 +648,12 @@ static PyTypeObject PlantSideType = {
     .tp_name = "harness._kernel.PlantSide",
     .tp_doc = "The plant side of one step in one call: sensor chain, sensor frames, SYNC; and its trace row.",
     .tp_basicsize = sizeof(PlantSideObject),
-    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_GC,
     .tp_new = PyType_GenericNew,
     .tp_init = (initproc)plant_side_init,
     .tp_dealloc = (destructor)plant_side_dealloc,
+    .tp_traverse = (traverseproc)plant_side_traverse,
+    .tp_clear = (inquiry)plant_side_clear,
     .tp_methods = plant_side_methods,
     .tp_getset = plant_side_getset,
 };

@@ -4,8 +4,6 @@
 #include <math.h>
 #include <string.h>
 
-#define MAX_SIGNALS 512
-
 int published_due(const PublishedMessage *message, int64_t now_ns) {
     return (now_ns - message->offset_ns) % message->cycle_ns == 0;
 }
@@ -18,7 +16,7 @@ static void frame_header(uint32_t id, unsigned flags, size_t length, BusFrame *f
 }
 
 PublishOutcome published_encode(const PublishedMessage *message, const double *measured, BusFrame *frame) {
-    double values[MAX_SIGNALS];
+    double values[PUBLISHER_MAX_SIGNALS];
     size_t next_data = 0;
     for (size_t i = 0; i < message->n_signals; i++) {
         int index = (int)i;

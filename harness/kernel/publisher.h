@@ -11,6 +11,8 @@
 #include "bus.h"
 #include "codec.h"
 
+#define PUBLISHER_MAX_SIGNALS 512 /* 64 bytes hold at most 512 one-bit signals */
+
 typedef struct {
     uint32_t id;
     unsigned flags;
