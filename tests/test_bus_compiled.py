@@ -99,9 +99,10 @@ def _play(script, compiled: bool, log, fault_specs=()) -> tuple:
     seen += [(name, [_seen(m) for m in buses[name].drain()]) for name in NODES if name in network.nodes]
     stats = network.stats
     figures = (stats.frames, stats.last_end_ns, dict(stats.busy_by_window), dict(stats.latencies_ns),
-               stats.load(network.now_ns), refused, [dict(f.counts) for f in faults.send])
+               stats.load(network.now_ns), refused, [dict(f.counts) for f in faults.send], recorder.frames)
     network.close()
     recorder.close()
+    assert recorder.frames == len(list(can.BLFReader(str(log))))    # the compiled bus's own writes counted
     return seen, figures
 
 

@@ -33,7 +33,7 @@ class Recorder(can.Listener):
             raise RecordingError(f"{self.path}: log format must be one of {', '.join(FORMATS)} "
                                  f"(BLF, ASC, candump), not {self.path.suffix or 'no suffix'}")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.frames = 0
+        self._written = 0               # frames logged through this recorder (a BLF log counts its own objects)
         INTERRUPTS.hold += 1            # the file header: a signal meanwhile waits for the first frame's write
         try:
             if self.path.suffix == ".blf":
@@ -52,11 +52,17 @@ class Recorder(can.Listener):
             self._writer.on_message_received(message)
         finally:
             interrupts.hold -= 1
-        self.frames += 1
+        self._written += 1
         if interrupts.pending:
             interrupts.deliver()
 
     on_message_received = __call__
+
+    @property
+    def frames(self) -> int:
+        """Frames in the log so far, those the compiled bus writes into a BLF log itself included."""
+        writer = self._writer
+        return writer.object_count if isinstance(writer, _blf.BlfWriter) else self._written
 
     def record_frame(self, timestamp: float, arbitration_id: int, flags: int, data: bytes, channel) -> None:
         """A received frame given as its fields (buscontract.frames flags): what `__call__` writes for the
@@ -73,7 +79,6 @@ class Recorder(can.Listener):
             self._writer.write(timestamp, arbitration_id, _blf_flags(flags), len(data), data, channel)
         finally:
             interrupts.hold -= 1
-        self.frames += 1
         if interrupts.pending:
             interrupts.deliver()
 
@@ -83,6 +88,7 @@ class Recorder(can.Listener):
     def close(self) -> None:
         if self._writer is not None:
             with INTERRUPTS.held():
+                self._written = self.frames
                 self._writer.stop()
                 self._writer = None
 
