@@ -38,6 +38,20 @@ def _outputs(plan: Path, folder: Path, reference: bool) -> tuple[bytes, dict, di
     return (run_dir / "can.blf").read_bytes(), table, record
 
 
+def _both_ways(plan: Path, folder: Path) -> tuple[bytes, dict, dict]:
+    """The plan run compiled and in the reference: the same can.blf bytes, traces and result.json outside timing
+    (the compiled run's outputs returned)."""
+    compiled = _outputs(plan, folder / "compiled", reference=False)
+    reference = _outputs(plan, folder / "reference", reference=True)
+    assert compiled[0] == reference[0], "can.blf differs"
+    assert compiled[1].keys() == reference[1].keys()
+    for name in compiled[1]:
+        np.testing.assert_array_equal(np.asarray(compiled[1][name], dtype=float),
+                                      np.asarray(reference[1][name], dtype=float), err_msg=name)
+    assert compiled[2] == reference[2]
+    return compiled
+
+
 REFERENCE = PLANS[[p.stem for p in PLANS].index("static-taps-reference")]
 FAULTS = """
 [[fault]]
@@ -94,14 +108,7 @@ def test_both_paths_give_the_same_run_with_sender_and_sensor_faults(tmp_path):
     plan = tmp_path / "faulted.toml"
     plan.write_text(REFERENCE.read_text().replace('name = "tendril-static-taps-reference"', 'name = "faulted"')
                     .replace("[dut]", FAULTS + "\n[dut]", 1))
-    compiled = _outputs(plan, tmp_path / "compiled", reference=False)
-    reference = _outputs(plan, tmp_path / "reference", reference=True)
-    assert compiled[0] == reference[0], "can.blf differs"
-    assert compiled[1].keys() == reference[1].keys()
-    for name in compiled[1]:
-        np.testing.assert_array_equal(np.asarray(compiled[1][name], dtype=float),
-                                      np.asarray(reference[1][name], dtype=float), err_msg=name)
-    assert compiled[2] == reference[2]
+    compiled = _both_ways(plan, tmp_path)
     measured = {m["name"]: m["value"] for m in compiled[2]["measurements"]}
     assert measured["bus.frames_lost"] > 0 and measured["bus.rejected_commands"] > 0, "the faults never acted"
     assert measured["safety.command_timeouts"] == 1
@@ -110,11 +117,4 @@ def test_both_paths_give_the_same_run_with_sender_and_sensor_faults(tmp_path):
 
 @pytest.mark.parametrize("plan", PLANS, ids=[p.stem for p in PLANS])
 def test_both_paths_give_the_same_run(plan, tmp_path):
-    compiled = _outputs(plan, tmp_path / "compiled", reference=False)
-    reference = _outputs(plan, tmp_path / "reference", reference=True)
-    assert compiled[0] == reference[0], "can.blf differs"
-    assert compiled[1].keys() == reference[1].keys()
-    for name in compiled[1]:
-        np.testing.assert_array_equal(np.asarray(compiled[1][name], dtype=float),
-                                      np.asarray(reference[1][name], dtype=float), err_msg=name)
-    assert compiled[2] == reference[2]
+    _both_ways(plan, tmp_path)
