@@ -383,6 +383,16 @@ def test_misuse_of_the_compiled_types_is_an_error_not_a_crash():
     bus = _kernel.Bus(1e6, 1e6, 10 * MS, 1)
     with pytest.raises(RuntimeError, match="initialised once"):
         bus.__init__(1e6, 1e6, 10 * MS, 1)
+    half = _kernel.PlantSide.__new__(_kernel.PlantSide)     # a configuration refused half-way is not a configuration
+    outputs = (ctypes.c_double * 1)()
+    node = bus.add_node(False)
+    with pytest.raises(ValueError, match="no compiled form"):
+        half.__init__(bus, node, node, ctypes.addressof(outputs), 1, None,
+                      ((0, (("no-such-kind", (), 0, -1, random.Random().getstate(), ()),)),), (),
+                      (SYNC.sync.frame_id, 0, SYNC.sync.length, SYNC.sync.compiled_rows, 0), None, SYNC.encode_sync,
+                      None, _never_refused, None, outputs)
+    with pytest.raises(RuntimeError, match="not configured"):
+        half.step(0)
 
 
 def test_a_bus_in_a_cycle_with_its_fault_callback_is_collected():

@@ -41,6 +41,7 @@ typedef struct {
     int has_traces;
     Py_ssize_t rows, n_diag;
     PyObject *on_refused;            /* (node, id): raises as the node's endpoint does when its queue is full */
+    int configured;                  /* __init__ ran to its end: step() and record_row() may run */
     AcceptedMessage *accepted;       /* the command messages the receiver takes */
     size_t n_accepted;
     double *inputs;                  /* the plant binding's input buffer */
@@ -406,7 +407,9 @@ static int plant_side_init(PlantSideObject *self, PyObject *args, PyObject *kwar
     if (read_channels(self, channels) < 0 || read_messages(self, messages) < 0 || read_sync(self, sync) < 0)
         return -1;
     if (receiver != Py_None && read_receiver(self, receiver) < 0) return -1;
-    return traces == Py_None ? 0 : read_traces(self, traces);
+    if (traces != Py_None && read_traces(self, traces) < 0) return -1;
+    self->configured = 1;
+    return 0;
 }
 
 /* --- the step --------------------------------------------------------------------------------------------- */
@@ -566,7 +569,7 @@ static int call_before_sync(PlantSideObject *self, PyObject *now) {
 /* step(t_ns) -> the SYNC counter sent: the commands delivered, sensor chain, the sensor frames due,
  * before_sync(t_ns), SYNC, all queued at the bus's time */
 static int configured(const PlantSideObject *self) {
-    if (self->bus_object) return 1;
+    if (self->configured && self->bus_object) return 1;
     PyErr_SetString(PyExc_RuntimeError, "PlantSide is not configured (its __init__ did not run or failed)");
     return 0;
 }
