@@ -30,9 +30,10 @@ FAULTS = {   # what a campaign injects (issue 15): a sender fault, on the compil
 }
 
 
-def faulted_plan(folder: Path, fault: str) -> Path:
-    path = folder / "bench-faulted.toml"
-    path.write_text(sixty_second_plan(folder).read_text().replace("[dut]", fault + "\n[dut]", 1))
+def faulted_plan(plan: Path, fault: str) -> Path:
+    """`plan` with `fault` added, beside it."""
+    path = plan.with_name("bench-faulted.toml")
+    path.write_text(plan.read_text().replace("[dut]", fault + "\n[dut]", 1))
     return path
 
 
@@ -107,7 +108,7 @@ def main() -> None:
             wall = time.perf_counter() - started
             best = wall if best is None else min(best, wall)
         wall_budget, budget, steps = budgeted_run(plan, folder)
-        faulted = {what: loop_us(faulted_plan(Path(folder), fault), folder) for what, fault in FAULTS.items()}
+        faulted = {what: loop_us(faulted_plan(plan, fault), folder) for what, fault in FAULTS.items()}
         plain_loop, _ = loop_us(plan, folder)
     step_us = best / record.step_count * 1e6
     print(f"closed loop, {DURATION:g} s Tendril plan at 1 kHz (sensor chain, lockstep bus with exact timing, "

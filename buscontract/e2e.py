@@ -73,6 +73,11 @@ class E2ELayout:
     def protected(self) -> bool:
         return self.crc_index is not None
 
+    @property
+    def compiled_positions(self) -> tuple[int, int, int]:
+        """(counter index, checksum index, checksum byte) as the compiled codecs take them: -1 for none."""
+        return tuple(-1 if i is None else i for i in (self.counter_index, self.crc_index, self.crc_byte))
+
     @functools.cached_property
     def data_id_register(self) -> int:
         """The CRC register after the data id, the same for every frame of the message."""
@@ -162,9 +167,7 @@ class E2ESender:
 def compiled_e2e(codec: MessageCodec, layout: E2ELayout) -> object:
     """The message's compiled codec with its counter and checksum: one call encodes a protected frame
     (`protected_encode`) or checks one (`check`)."""
-    index = (lambda i: -1 if i is None else i)
-    return codec.compiled_codec(index(layout.counter_index), index(layout.crc_index), index(layout.crc_byte),
-                                layout.data_id_register)
+    return codec.compiled_codec(*layout.compiled_positions, layout.data_id_register)
 
 
 class FrameStatus(enum.Enum):

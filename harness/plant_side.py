@@ -78,17 +78,12 @@ class CompiledPlantSide:
             publisher.compiled_messages(),
             (codec.frame_id, codec_flags(codec), codec.length, codec.compiled_rows, sync.counter),
             publisher.deferred_encode, convention.encode_sync, operator_step, network.refused, trace_arrays, binding)
-        self.traces = traces
         self.step = self._kernel.step
         self.record_row = self._kernel.record_row
 
     @property
     def rows(self) -> int:
         return self._kernel.rows
-
-    @property
-    def measured(self) -> tuple[float, ...]:
-        return self._kernel.measured
 
 
 def plant_side_refusal(network, sensors: SensorChain) -> str | None:

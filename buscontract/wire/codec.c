@@ -147,6 +147,16 @@ uint8_t e2e_checksum(uint8_t data_id_register, const uint8_t *payload, size_t le
     return (uint8_t)(reg ^ CRC8_XOR_OUT);
 }
 
+E2EStatus e2e_check(const SignalSpec *signals, int counter_index, int crc_byte, uint8_t data_id_register,
+                    size_t length, const uint8_t *payload, size_t payload_length, long *counter) {
+    *counter = -1;
+    if (payload_length != length) return E2E_WRONG_LENGTH;
+    if (crc_byte >= 0 && payload[crc_byte] != e2e_checksum(data_id_register, payload, length, (size_t)crc_byte))
+        return E2E_CORRUPTED;
+    if (counter_index >= 0) *counter = (long)codec_raw_bits(&signals[counter_index], payload, length);
+    return E2E_OK;
+}
+
 static double float_raw(const SignalSpec *s, uint64_t bits) {
     if (s->length == 64) {
         double raw;

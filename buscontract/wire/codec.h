@@ -62,4 +62,12 @@ uint8_t crc8_register(uint8_t reg, const uint8_t *data, size_t length);
 /* The checksum a frame should carry: over the data id's register, the payload without byte crc_byte. */
 uint8_t e2e_checksum(uint8_t data_id_register, const uint8_t *payload, size_t length, size_t crc_byte);
 
+/* A received frame's length and checksum, as E2EChecker.check tests them (the counter's sequence is the caller's). */
+typedef enum { E2E_OK, E2E_CORRUPTED, E2E_WRONG_LENGTH } E2EStatus;
+
+/* The frame's status against a message of `length` bytes (crc_byte, counter_index -1: none); for an E2E_OK frame
+ * *counter is its counter's raw value, or -1 without one. */
+E2EStatus e2e_check(const SignalSpec *signals, int counter_index, int crc_byte, uint8_t data_id_register,
+                    size_t length, const uint8_t *payload, size_t payload_length, long *counter);
+
 #endif

@@ -194,19 +194,11 @@ static PyObject *codec_protected_encode(Codec *self, PyObject *args) {
 static PyObject *codec_check(Codec *self, PyObject *data) {
     Py_buffer view;
     if (PyObject_GetBuffer(data, &view, PyBUF_SIMPLE) < 0) return NULL;
-    long status = 0, counter = -1;
-    const uint8_t *payload = view.buf;
-    if (view.len != self->length) {
-        status = 2;
-    } else if (self->crc_byte >= 0 && payload[self->crc_byte] != e2e_checksum(self->data_id_register, payload,
-                                                                             (size_t)view.len,
-                                                                             (size_t)self->crc_byte)) {
-        status = 1;
-    } else if (self->counter_index >= 0) {
-        counter = (long)codec_raw_bits(&self->signals[self->counter_index], payload, (size_t)view.len);
-    }
+    long counter;
+    E2EStatus status = e2e_check(self->signals, self->counter_index, self->crc_byte, self->data_id_register,
+                                 (size_t)self->length, view.buf, (size_t)view.len, &counter);
     PyBuffer_Release(&view);
-    return Py_BuildValue("(ll)", status, counter);
+    return Py_BuildValue("(ll)", (long)status, counter);   /* E2EStatus: 0 ok, 1 corrupted, 2 wrong length */
 }
 
 static PyMethodDef codec_methods[] = {
@@ -232,12 +224,4 @@ static PyTypeObject CodecType = {
     .tp_methods = codec_methods,
 };
 
-int add_codec_type(PyObject *module) {
-    if (PyType_Ready(&CodecType) < 0) return -1;
-    Py_INCREF(&CodecType);
-    if (PyModule_AddObject(module, "Codec", (PyObject *)&CodecType) < 0) {
-        Py_DECREF(&CodecType);
-        return -1;
-    }
-    return 0;
-}
+int add_codec_type(PyObject *module) { return PyModule_AddType(module, &CodecType); }

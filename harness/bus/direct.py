@@ -11,6 +11,7 @@ import can
 
 from buscontract.frames import BRS, EXTENDED, FD, REMOTE, Frame, frame_flags
 
+from harness.bus.deliveries import stamped_message
 from harness.bus.vtime import timestamp_of
 
 #: what a delivered frame keeps of its sender's (the id format, FD and bit-rate switch, as it always has)
@@ -48,9 +49,7 @@ class DirectChannel:
 
     def _message(self, delivered: tuple[int, int, bytes, int]) -> can.Message:
         arbitration_id, flags, data, now_ns = delivered
-        return can.Message(timestamp=timestamp_of(now_ns), arbitration_id=arbitration_id,
-                           is_extended_id=bool(flags & EXTENDED), is_fd=bool(flags & FD),
-                           bitrate_switch=bool(flags & BRS), data=data, channel=self.channel, check=False)
+        return stamped_message(now_ns, arbitration_id, flags, len(data), bytearray(data), self.channel)
 
     def close(self) -> None:
         for endpoint in self._endpoints:

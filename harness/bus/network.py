@@ -19,7 +19,7 @@ from typing import Callable, Iterable, Protocol
 
 import can
 
-from buscontract.frames import BRS, ESI, EXTENDED, FD, REMOTE, frame_flags, frame_message
+from buscontract.frames import frame_flags, frame_message
 from harness import _kernel
 from harness.bus import registry
 from harness.bus.confinement import RECESSIVE_BITS_PER_SEQUENCE, ErrorCounters, ErrorState
@@ -162,8 +162,8 @@ class LockstepNetwork:
         return self._core
 
     def node_index(self, name: str) -> int:
-        """A node's index on the compiled bus."""
-        return self.nodes[name].index if self.core is not None else -1
+        """A node's index on the compiled bus (-1 on the Python model)."""
+        return self.nodes[name].index
 
     @property
     def stats(self) -> BusStatistics:
@@ -275,9 +275,8 @@ class LockstepNetwork:
     def _faulted_submit(self, index: int, arbitration_id: int, flags: int, dlc: int, data: bytes) -> bool:
         """A frame the compiled bus holds back for the sender faults: through them, then onto the C queue with
         each one's delay."""
-        message = can.Message(arbitration_id=arbitration_id, data=data, dlc=dlc, is_extended_id=bool(flags & EXTENDED),
-                              is_remote_frame=bool(flags & REMOTE), is_fd=bool(flags & FD),
-                              bitrate_switch=bool(flags & BRS), error_state_indicator=bool(flags & ESI), check=False)
+        message = frame_message(arbitration_id, data, flags)
+        message.dlc = dlc                   # a remote frame's dlc is not its data's length
         accepted = True
         for msg, delay in self._offered(self._names_by_index[index], message):
             accepted &= self._core.submit_at(index, msg.arbitration_id, frame_flags(msg), msg.dlc, bytes(msg.data),

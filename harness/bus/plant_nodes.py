@@ -86,9 +86,8 @@ class SensorPublisher:
         for published in self._messages:
             layout, codec = published.sender.layout, published.codec
             rows.append((published.arbitration_id, published.flags, codec.length, published.cycle_ns,
-                         published.offset_ns, published.sources, codec.compiled_rows, _index(layout.counter_index),
-                         _index(layout.crc_index), _index(layout.crc_byte), layout.data_id_register,
-                         published.sender.counter))
+                         published.offset_ns, published.sources, codec.compiled_rows, *layout.compiled_positions,
+                         layout.data_id_register, published.sender.counter))
         return tuple(rows)
 
     def deferred_encode(self, index: int, physical: Sequence[float], counter: int) -> bytes:
@@ -97,10 +96,6 @@ class SensorPublisher:
         published = self._messages[index]
         published.sender.counter = counter
         return _encode(published, list(physical))
-
-
-def _index(position: int | None) -> int:
-    return -1 if position is None else position
 
 
 def _encode(published: _Published, physical: list[float]) -> bytes:
@@ -223,8 +218,9 @@ class ActuatorReceiver:
         for frame_id, accepted in self._accepted.items():
             layout, codec = accepted.checker.layout, accepted.codec
             last = accepted.checker.last_counter
-            rows.append((frame_id, codec.length, codec.compiled_rows, _index(layout.counter_index),
-                         _index(layout.crc_byte), layout.data_id_register, -1 if last is None else last,
+            counter_index, _, crc_byte = layout.compiled_positions
+            rows.append((frame_id, codec.length, codec.compiled_rows, counter_index, crc_byte,
+                         layout.data_id_register, -1 if last is None else last,
                          accepted.targets, accepted.data_positions))
         return tuple(rows)
 

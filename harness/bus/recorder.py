@@ -68,10 +68,9 @@ class Recorder(can.Listener):
         """A received frame given as its fields (buscontract.frames flags): what `__call__` writes for the
         can.Message of it, with no message made for a BLF log."""
         if not isinstance(self._writer, _blf.BlfWriter):
-            self(can.Message(timestamp=timestamp, arbitration_id=arbitration_id, data=data, channel=channel,
-                             is_extended_id=bool(flags & frames.EXTENDED), is_remote_frame=bool(flags & frames.REMOTE),
-                             is_fd=bool(flags & frames.FD), bitrate_switch=bool(flags & frames.BRS),
-                             error_state_indicator=bool(flags & frames.ESI), check=False))
+            message = frames.frame_message(arbitration_id, data, flags)
+            message.timestamp, message.channel = timestamp, channel
+            self(message)
             return
         interrupts = INTERRUPTS
         interrupts.hold += 1

@@ -351,11 +351,5 @@ Bus *bus_of(PyObject *object) {
 }
 
 int add_bus_type(PyObject *module) {
-    if (PyType_Ready(&BusType) < 0 || PyModule_AddFunctions(module, module_functions) < 0) return -1;
-    Py_INCREF(&BusType);
-    if (PyModule_AddObject(module, "Bus", (PyObject *)&BusType) < 0) {
-        Py_DECREF(&BusType);
-        return -1;
-    }
-    return 0;
+    return PyModule_AddFunctions(module, module_functions) < 0 ? -1 : PyModule_AddType(module, &BusType);
 }

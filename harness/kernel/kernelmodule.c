@@ -85,16 +85,10 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "harness._kernel",
                                     NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__kernel(void) {
-    if (PyType_Ready(&PlantStepType) < 0) return NULL;
     PyObject *created = PyModule_Create(&module);
     if (!created) return NULL;
-    Py_INCREF(&PlantStepType);
-    if (PyModule_AddObject(created, "PlantStep", (PyObject *)&PlantStepType) < 0) {
-        Py_DECREF(&PlantStepType);
-        Py_DECREF(created);
-        return NULL;
-    }
-    if (add_bus_type(created) < 0 || add_plant_side_type(created) < 0) {
+    if (PyModule_AddType(created, &PlantStepType) < 0 || add_bus_type(created) < 0
+        || add_plant_side_type(created) < 0) {
         Py_DECREF(created);
         return NULL;
     }

@@ -209,14 +209,15 @@ static int read_channels(PlantSideObject *self, PyObject *rows) {
     return 0;
 }
 
-static int read_signals(PyObject *rows, PublishedMessage *message) {
-    size_t count = (size_t)PyTuple_GET_SIZE(rows);
-    if (count > PUBLISHER_MAX_SIGNALS) return PyErr_SetString(PyExc_ValueError, "a message has at most 512 signals"), -1;
-    message->signals = PyMem_Calloc(count + 1, sizeof(SignalSpec));
-    if (!message->signals) return PyErr_NoMemory(), -1;
-    message->n_signals = count;
-    for (size_t i = 0; i < message->n_signals; i++) {
-        if (codec_read_spec(PyTuple_GET_ITEM(rows, i), &message->signals[i]) < 0) return -1;
+/* A message's signal rows into *signals (its owner frees them, a half-read table too) and *count. */
+static int read_signals(PyObject *rows, SignalSpec **signals, size_t *count) {
+    size_t n = (size_t)PyTuple_GET_SIZE(rows);
+    if (n > PUBLISHER_MAX_SIGNALS) return PyErr_SetString(PyExc_ValueError, "a message has at most 512 signals"), -1;
+    *signals = PyMem_Calloc(n + 1, sizeof(SignalSpec));
+    if (!*signals) return PyErr_NoMemory(), -1;
+    *count = n;
+    for (size_t i = 0; i < n; i++) {
+        if (codec_read_spec(PyTuple_GET_ITEM(rows, i), &(*signals)[i]) < 0) return -1;
     }
     return 0;
 }
@@ -239,7 +240,7 @@ static int read_message(PlantSideObject *self, PyObject *row, PublishedMessage *
     message->data_id_register = (uint8_t)data_id_register;
     if (length < 0 || length > 64 || cycle <= 0 || message->crc_byte >= length)
         return PyErr_SetString(PyExc_ValueError, "a message of 0..64 bytes, a positive cycle, its crc inside"), -1;
-    if (read_signals(signals, message) < 0) return -1;
+    if (read_signals(signals, &message->signals, &message->n_signals) < 0) return -1;
     message->n_sources = (size_t)PyTuple_GET_SIZE(sources);
     message->sources = PyMem_Calloc(message->n_sources + 1, sizeof(size_t));
     if (!message->sources) return PyErr_NoMemory(), -1;
@@ -279,7 +280,7 @@ static int read_sync(PlantSideObject *self, PyObject *row) {
     self->sync.length = (uint8_t)length;
     if (length < 0 || length > 64 || PyTuple_GET_SIZE(signals) != SYNC_SIGNALS)
         return PyErr_SetString(PyExc_ValueError, "SYNC: 0..64 bytes, two signals"), -1;
-    return read_signals(signals, &self->sync);
+    return read_signals(signals, &self->sync.signals, &self->sync.n_signals);
 }
 
 static int read_indices(PyObject *rows, size_t **indices, size_t bound, const char *what) {
@@ -310,11 +311,7 @@ static int read_accepted(PlantSideObject *self, PyObject *row, AcceptedMessage *
     message->last_counter = last_counter >= 0 ? (unsigned)last_counter : 0;
     if (length < 0 || length > 64 || message->crc_byte >= length || PyTuple_GET_SIZE(targets) != PyTuple_GET_SIZE(positions))
         return PyErr_SetString(PyExc_ValueError, "a command message of 0..64 bytes, one position per target"), -1;
-    PublishedMessage layout = {0};
-    int read = read_signals(signals, &layout);
-    message->signals = layout.signals;     /* owned by the message even when the read failed half-way */
-    message->n_signals = layout.n_signals;
-    if (read < 0) return -1;
+    if (read_signals(signals, &message->signals, &message->n_signals) < 0) return -1;
     if (message->counter_index >= (int)message->n_signals)
         return PyErr_SetString(PyExc_IndexError, "a command message's counter is not one of its signals"), -1;
     message->n_targets = (size_t)PyTuple_GET_SIZE(targets);
@@ -691,16 +688,9 @@ static PyMethodDef module_functions[] = {
 };
 
 int add_plant_side_type(PyObject *module) {
-    if (PyType_Ready(&PlantSideType) < 0 || PyModule_AddFunctions(module, module_functions) < 0) return -1;
+    if (PyModule_AddFunctions(module, module_functions) < 0) return -1;
     PyObject *kinds = sensor_kind_names();
-    if (!kinds || PyModule_AddObject(module, "SENSOR_KINDS", kinds) < 0) {
-        Py_XDECREF(kinds);
-        return -1;
-    }
-    Py_INCREF(&PlantSideType);
-    if (PyModule_AddObject(module, "PlantSide", (PyObject *)&PlantSideType) < 0) {
-        Py_DECREF(&PlantSideType);
-        return -1;
-    }
-    return 0;
+    int added = kinds ? PyModule_AddObjectRef(module, "SENSOR_KINDS", kinds) : -1;
+    Py_XDECREF(kinds);
+    return added < 0 ? -1 : PyModule_AddType(module, &PlantSideType);
 }

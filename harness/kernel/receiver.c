@@ -6,11 +6,15 @@
 
 CheckStatus accepted_check(AcceptedMessage *m, const uint8_t *data, size_t length, unsigned *lost) {
     *lost = 0;
-    if (length != m->length) return CHECK_WRONG_LENGTH;
-    if (m->crc_byte >= 0 && data[m->crc_byte] != e2e_checksum(m->data_id_register, data, length, (size_t)m->crc_byte))
-        return CHECK_CORRUPTED;
-    if (m->counter_index < 0) return CHECK_OK;
-    unsigned counter = (unsigned)codec_raw_bits(&m->signals[m->counter_index], data, length);
+    long raw_counter;
+    switch (e2e_check(m->signals, m->counter_index, m->crc_byte, m->data_id_register, m->length, data, length,
+                      &raw_counter)) {
+    case E2E_WRONG_LENGTH: return CHECK_WRONG_LENGTH;
+    case E2E_CORRUPTED: return CHECK_CORRUPTED;
+    case E2E_OK: break;
+    }
+    if (raw_counter < 0) return CHECK_OK;
+    unsigned counter = (unsigned)raw_counter;
     int had_last = m->has_last;
     unsigned previous = m->last_counter;
     m->has_last = 1;
