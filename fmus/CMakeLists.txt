@@ -7,3 +7,5 @@ include(cmake/AddFmu.cmake)
 
 add_fmu(${CMAKE_CURRENT_SOURCE_DIR}/tendril IDENTIFIER Tendril
         SOURCES model.c HEADERS model_config.h PHYSICS cc_section contact pulse site)
+add_fmu(${CMAKE_CURRENT_SOURCE_DIR}/octarm IDENTIFIER OctArm
+        SOURCES model.c HEADERS model_config.h PHYSICS cc_section cc_chain contact pulse site)

@@ -1,7 +1,8 @@
 """FMI misuse answers with an error status and a log message, never a crash: raw library calls, no fmpy guards.
 The layer refuses what it cannot do: a value outside its declared range (FMI min/max) when it is set; a non-finite
 parameter at initialisation; a step needing more than 100 000 substeps, a non-finite input or a pulse shape other
-than 0/1 at doStep, changing nothing."""
+than 0/1 at doStep, changing nothing. Every robot's FMU answers the same (tests/fmu_profiles.py names its own
+variables); the tests of one model's physics say so."""
 from __future__ import annotations
 
 import ctypes
@@ -13,6 +14,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackLoggerTYPE)
 from fmpy.fmi3 import FMU3Slave
 
+from fmu_profiles import PROFILES, ROBOT_MODELS
 from harness.plant import find_fmu
 
 OK, ERROR = 0, 3
@@ -23,6 +25,7 @@ class RawFmu:
 
     def __init__(self, path, version: int):
         md = read_model_description(str(path))
+        self.profile = PROFILES.get(md.modelName)
         cls = FMU3Slave if version == 3 else FMU2Slave
         self.version = version
         self.messages: list[str] = []
@@ -86,9 +89,21 @@ class RawFmu:
         self.fmu.freeInstance()
 
 
-@pytest.fixture(params=[2, 3])
-def raw(request, tendril_fmu, tendril_fmu2):
-    fmu = RawFmu(tendril_fmu if request.param == 3 else tendril_fmu2, request.param)
+def _raw(model: str, version: int) -> RawFmu:
+    return RawFmu(find_fmu(model, version), version)
+
+
+@pytest.fixture(params=[(model, version) for model in ROBOT_MODELS for version in (2, 3)],
+                ids=lambda p: f"{p[0]}-fmi{p[1]}")
+def raw(request, built_fmus):
+    fmu = _raw(*request.param)
+    yield fmu
+    fmu.close()
+
+
+@pytest.fixture(params=[2, 3], ids=lambda v: f"fmi{v}")
+def raw_tendril(request, built_fmus):
+    fmu = _raw("Tendril", request.param)
     yield fmu
     fmu.close()
 
@@ -103,7 +118,7 @@ def test_wrong_value_reference(raw):
     raw.initialize()
     assert raw.get(100000)[0] == ERROR
     assert raw.set(100000, 1.0) == ERROR
-    assert raw.get(raw.vr["theta_x"])[0] == OK
+    assert raw.get(raw.vr[raw.profile.state])[0] == OK
 
 
 def test_negative_or_zero_step(raw):
@@ -120,33 +135,38 @@ def test_step_from_the_wrong_time(raw):
 
 
 def test_fixed_parameter_after_initialisation(raw):
-    assert raw.set(raw.vr["EI"], 0.12) == OK
+    name, (first, second) = raw.profile.fixed, raw.profile.fixed_values
+    assert raw.set(raw.vr[name], first) == OK
     raw.initialize()
-    assert raw.set(raw.vr["EI"], 0.10) == ERROR
-    assert raw.get(raw.vr["EI"]) == (OK, 0.12)
-    assert raw.set(raw.vr["u_cmd_1"], 0.001) == OK  # inputs stay writable
+    assert raw.set(raw.vr[name], second) == ERROR
+    assert raw.get(raw.vr[name]) == (OK, first)
+    assert raw.set(raw.vr[raw.profile.command], raw.profile.command_value) == OK  # inputs stay writable
 
 
 def test_outputs_and_time_cannot_be_set(raw):
     raw.initialize()
-    assert raw.set(raw.vr["theta_x"], 1.0) == ERROR
+    assert raw.set(raw.vr[raw.profile.state], 1.0) == ERROR
     assert raw.set(raw.vr["time"], 1.0) == ERROR
 
 
 def test_invalid_parameters_refuse_initialisation(raw):
-    assert raw.set(raw.vr["m_tip"], 0.0) == OK  # inside the declared [0, inf]; model_prepare wants m_tip > 0
+    name, reason = raw.profile.positive
+    assert raw.set(raw.vr[name], 0.0) == OK  # inside the declared [0, inf]; model_prepare wants it > 0
     if raw.version == 3:
         assert raw.dll.fmi3EnterInitializationMode(raw.instance, False, 0.0, 0.0, False, 0.0) == OK
         assert raw.dll.fmi3ExitInitializationMode(raw.instance) == ERROR
-        assert any("m_tip must be positive" in m for m in raw.messages)
+        assert any(reason in m for m in raw.messages)
     else:
         assert raw.dll.fmi2EnterInitializationMode(raw.instance) == OK
         assert raw.dll.fmi2ExitInitializationMode(raw.instance) == ERROR
 
 
-def test_non_finite_state_ends_the_run_with_an_error(raw):
+def test_non_finite_state_ends_the_run_with_an_error(raw_tendril):
     # Inputs inside their ranges can still drive the state out of the model's domain: the largest tap held for
-    # 50 ms bends the rod towards |theta| = 2 pi, where M(theta) loses rank (MODELS.md §2).
+    # 50 ms bends the Tendril's rod towards |theta| = 2 pi, where M(theta) loses rank (MODELS.md §2). (The
+    # OctArm's largest tap keeps every muscle inside its braid: its domain is left only from a start pose, which
+    # model_prepare refuses, tests/test_octarm_physics.py.)
+    raw = raw_tendril
     raw.set_named(pulse_1_onset=0.01, pulse_1_peak=20.0, pulse_1_duration=0.05, pulse_1_shape=1.0)
     raw.initialize()
     t, status = 0.0, OK
@@ -161,8 +181,9 @@ def test_non_finite_state_ends_the_run_with_an_error(raw):
 
 
 def test_fmu_state_round_trip(raw):
+    raw.set_named(**raw.profile.moving_start)
     raw.initialize()
-    raw.set(raw.vr["T_cmd_1"], 9.0)
+    raw.set(raw.vr[raw.profile.command], raw.profile.command_value)
     for n in range(20):
         assert raw.do_step(n * 1e-3, 1e-3) == OK
     state = ctypes.c_void_p()
@@ -176,14 +197,14 @@ def test_fmu_state_round_trip(raw):
     assert getattr(raw.dll, f"{prefix}Serialize{suffix}")(raw.instance, state, blob, size) == OK
     later = [raw.do_step((20 + n) * 1e-3, 1e-3) for n in range(30)]
     assert set(later) == {OK}
-    expected = raw.get(raw.vr["theta_x"])[1]
+    expected = raw.get(raw.vr[raw.profile.state])[1]
     restored = ctypes.c_void_p()
     deserialize = getattr(raw.dll, f"{prefix}{'Deserialize' if raw.version == 3 else 'DeSerialize'}{suffix}")
     assert deserialize(raw.instance, blob, size, ctypes.byref(restored)) == OK
     assert getattr(raw.dll, f"{prefix}Set{suffix}")(raw.instance, restored) == OK
     for n in range(30):
         assert raw.do_step((20 + n) * 1e-3, 1e-3) == OK
-    assert raw.get(raw.vr["theta_x"])[1] == expected
+    assert raw.get(raw.vr[raw.profile.state])[1] == expected
     assert deserialize(raw.instance, blob, ctypes.c_size_t(size.value - 1), ctypes.byref(restored)) == ERROR
     for handle in (state, restored):
         assert getattr(raw.dll, f"{prefix}Free{suffix}")(raw.instance, ctypes.byref(handle)) == OK
@@ -204,13 +225,15 @@ def test_smallest_substep_is_accepted(raw):
     assert raw.do_step(0.0, 1e-3) == OK  # 10 000 substeps
 
 
-@pytest.mark.parametrize("name, value", [("g_x", math.inf), ("substep", math.inf), ("EI", math.inf),
-                                         ("T_max", math.inf), ("g_z", math.nan), ("theta_x_start", -math.inf),
-                                         ("theta_y_start", math.nan)])
-def test_non_finite_parameter_refuses_initialisation(raw, name, value):
-    raw.set_named(**{name: value})
-    assert raw.enter_and_exit_initialization() == ERROR
-    assert raw.logged(f"invalid parameters: {name} = {value:g} is not finite")
+def test_non_finite_parameter_refuses_initialisation(raw):
+    for name, value in raw.profile.non_finite_parameters:
+        fmu = _raw(raw.profile.model, raw.version)
+        try:
+            fmu.set_named(**{name: value})
+            assert fmu.enter_and_exit_initialization() == ERROR
+            assert fmu.logged(f"invalid parameters: {name} = {value:g} is not finite"), name
+        finally:
+            fmu.close()
 
 
 def test_step_needing_more_than_100000_substeps_is_an_error(raw):
@@ -239,18 +262,19 @@ def test_substep_count_is_bounded_for_the_smallest_substep(raw):
     assert raw.logged("needs 5e+06 substeps")
 
 
-@pytest.mark.parametrize("name, value", [("u_cmd_1", math.nan), ("T_cmd_2", -math.inf), ("pulse_1_onset", math.inf),
+@pytest.mark.parametrize("name, value", [("command", math.nan), ("command", -math.inf), ("pulse_1_onset", math.inf),
                                          ("obstacle_1_d", math.nan), ("sphere_1_radius", math.inf),
                                          ("pulse_1_duration", math.inf)])
 def test_non_finite_input_makes_the_step_an_error(raw, name, value):
+    name = raw.profile.command if name == "command" else name
     raw.set_named(pulse_1_duration=0.01)
     raw.initialize()
     assert raw.do_step(0.0, 1e-3) == OK
-    before = raw.get(raw.vr["theta_x"])
+    before = raw.get(raw.vr[raw.profile.state])
     raw.set_named(**{name: value})
     assert raw.do_step(1e-3, 1e-3) == ERROR
     assert raw.logged(f"DoStep: input {name} = {value:g} is not finite")
-    assert raw.get(raw.vr["theta_x"]) == before and raw.get(raw.vr["time"]) == (OK, 1e-3)
+    assert raw.get(raw.vr[raw.profile.state]) == before and raw.get(raw.vr["time"]) == (OK, 1e-3)
     raw.set_named(**{name: raw.start[name]})  # a finite value again: the run goes on
     assert raw.do_step(1e-3, 1e-3) == OK
 
@@ -289,25 +313,28 @@ def _declared_ranges(path) -> dict[str, tuple[float, float]]:
             for v in read_model_description(str(path)).modelVariables if v.min is not None or v.max is not None}
 
 
-def test_the_interface_inputs_declare_their_ranges(tendril_fmu, tendril_fmu2):
-    for path in (tendril_fmu, tendril_fmu2):
+@pytest.mark.parametrize("model", ROBOT_MODELS)
+def test_the_interface_inputs_declare_their_ranges(built_fmus, model):
+    profile = PROFILES[model]
+    for path in (find_fmu(model, 3), find_fmu(model, 2)):
         ranges = _declared_ranges(path)
-        assert ranges["pulse_1_peak"] == (0.0, 20.0) and ranges["pulse_1_shape"] == (0.0, 1.0)
+        assert ranges["pulse_1_peak"] == (0.0, profile.max_pulse_peak) and ranges["pulse_1_shape"] == (0.0, 1.0)
         assert ranges["pulse_1_duration"] == (0.0, math.inf)
         for k in range(1, 7):
             assert ranges[f"obstacle_{k}_stiffness"] == (0.0, 1e6) and ranges[f"obstacle_{k}_damping"][0] == 0.0
         for k in (1, 2):
             assert ranges[f"sphere_{k}_radius"] == (0.0, math.inf) and ranges[f"sphere_{k}_stiffness"] == (0.0, 1e6)
-        assert ranges["substep"] == (1e-7, math.inf) and ranges["actuation"] == (0.0, 1.0)
-        assert ranges["contact_exponent"] == (1.0, math.inf)
-        assert "u_cmd_1" not in ranges and "theta_x" not in ranges
+        assert ranges["substep"] == (1e-7, math.inf) and ranges["contact_exponent"] == (1.0, math.inf)
+        assert all(math.isfinite(bound) for name in profile.bounded_parameters for bound in ranges[name])
+        assert not set(profile.unbounded_inputs) & set(ranges) and profile.state not in ranges
 
 
-@pytest.mark.parametrize("name, value", [("pulse_1_peak", 20.000001), ("pulse_1_peak", math.inf),
+@pytest.mark.parametrize("name, value", [("pulse_1_peak", "above"), ("pulse_1_peak", math.inf),
                                          ("pulse_1_peak", -0.1), ("pulse_1_shape", 2.0), ("pulse_1_shape", math.nan),
                                          ("obstacle_6_stiffness", 1.5e6), ("sphere_2_radius", -1.0),
                                          ("sphere_1_damping", -0.3), ("pulse_1_duration", -1e-3)])
 def test_a_value_outside_its_declared_range_is_refused_when_set(raw, name, value):
+    value = raw.profile.max_pulse_peak * (1 + 1e-7) if value == "above" else value
     raw.initialize()
     assert raw.do_step(0.0, 1e-3) == OK
     before = raw.get(raw.vr[name])
@@ -317,17 +344,16 @@ def test_a_value_outside_its_declared_range_is_refused_when_set(raw, name, value
     assert raw.do_step(1e-3, 1e-3) == OK
 
 
-@pytest.mark.parametrize("name, value", [("EI", -1.0), ("T_max", -1e-9), ("actuation", 2.0), ("substep", 1e-8),
-                                         ("friction_mu", -0.5)])
-def test_a_parameter_outside_its_declared_range_is_refused_when_set(raw, name, value):
-    assert raw.set(raw.vr[name], value) == ERROR
-    assert raw.logged(f"SetFloat64 {name} = {value:g}: outside its declared range")
-    raw.initialize()  # the start value stayed
+def test_a_parameter_outside_its_declared_range_is_refused_when_set(raw):
+    for name, value in raw.profile.out_of_range_parameters:
+        assert raw.set(raw.vr[name], value) == ERROR
+        assert raw.logged(f"SetFloat64 {name} = {value:g}: outside its declared range"), name
+    raw.initialize()  # the start values stayed
 
 
 def test_the_bounds_themselves_are_inside(raw):
-    ranges = _declared_ranges(find_fmu("Tendril", raw.version))
-    for name in ("pulse_1_peak", "obstacle_1_stiffness", "pulse_1_shape", "actuation"):
+    ranges = _declared_ranges(find_fmu(raw.profile.model, raw.version))
+    for name in ("pulse_1_peak", "obstacle_1_stiffness", "pulse_1_shape", *raw.profile.bounded_parameters):
         for bound in ranges[name]:
             assert raw.set(raw.vr[name], bound) == OK, (name, bound)
 
@@ -341,25 +367,27 @@ def test_non_finite_step_arguments_are_errors(raw):
     assert raw.do_step(0.0, 1e-3) == OK
 
 
-def test_refused_steps_change_nothing(tendril_fmu, tendril_fmu2):
+@pytest.mark.parametrize("model", ROBOT_MODELS)
+def test_refused_steps_change_nothing(built_fmus, model):
     """A run interleaved with refused steps (too many substeps, a NaN input, a bad shape) and a refused set is
     bit-identical to the same run without them."""
-    for path, version in ((tendril_fmu, 3), (tendril_fmu2, 2)):
+    profile = PROFILES[model]
+    for path, version in ((find_fmu(model, 3), 3), (find_fmu(model, 2), 2)):
         runs = []
         for with_refusals in (False, True):
             fmu = RawFmu(path, version)
             try:
-                fmu.set_named(theta_x_start=0.3, pulse_1_onset=0.0105, pulse_1_duration=0.02, pulse_1_peak=0.5,
+                fmu.set_named(**profile.moving_start, pulse_1_onset=0.0105, pulse_1_duration=0.02, pulse_1_peak=0.5,
                               pulse_1_dir_y=1.0, obstacle_1_nx=-1.0, obstacle_1_d=-0.25)
                 fmu.initialize()
-                names = ("theta_x", "theta_y", "dtheta_x", "site_1_impulse_y", "F_contact_x", "T_1")
+                names = profile.swing_outputs
                 rows = []
                 for n in range(60):
                     if with_refusals and n % 7 == 3:
                         assert fmu.do_step(n * 1e-3, 11.0) == ERROR
-                        fmu.set_named(u_cmd_1=math.nan)
+                        fmu.set_named(**{profile.command: math.nan})
                         assert fmu.do_step(n * 1e-3, 1e-3) == ERROR
-                        fmu.set_named(u_cmd_1=0.0, pulse_1_shape=0.5)
+                        fmu.set_named(**{profile.command: 0.0}, pulse_1_shape=0.5)
                         assert fmu.do_step(n * 1e-3, 1e-3) == ERROR
                         assert fmu.set(fmu.vr["pulse_1_peak"], 1e3) == ERROR
                         fmu.set_named(pulse_1_shape=0.0)

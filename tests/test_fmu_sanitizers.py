@@ -1,4 +1,4 @@
-"""The plant FMUs under -fsanitize=undefined,address: the Tendril and the Probe are built with those flags into a
+"""The plant FMUs under -fsanitize=undefined,address: every robot's (tests/fmu_profiles.py) and the Probe are built with those flags into a
 temporary folder (harness.fmus.build_project; AddFmu.cmake's FMU_EXTRA_C_FLAGS, here from the environment), and a
 small C driver compiled with the same sanitizers loads each library with dlopen and calls the FMI 2.0 and 3.0
 functions through the misuse and boundary cases (substep 1e-300 and 1e-12, huge and non-finite steps, NaN/inf
@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
+from fmu_profiles import PROFILES, ROBOT_MODELS
 from harness import fmus
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -257,7 +258,7 @@ def _run(command, **kwargs) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def sanitized(tmp_path_factory):
-    """The sanitized Tendril and Probe libraries (by model and FMI version, with their tokens and value references)
+    """The sanitized robot and Probe libraries (by model and FMI version, with their tokens and value references)
     and the sanitized driver; skipped if the compiler cannot build and run a sanitized program."""
     root = tmp_path_factory.mktemp("sanitized")
     compiler = _compiler()
@@ -278,7 +279,7 @@ def sanitized(tmp_path_factory):
         patch.setenv("FMU_EXTRA_C_FLAGS", " ".join(SANITIZE))  # AddFmu.cmake's FMU_EXTRA_C_FLAGS default
         for key, value in RUN_ENV.items():  # the description tool runs sanitized during the build
             patch.setenv(key, value)
-        built = fmus.build_project(ROOT / "fmus", root / "tendril" / "fmus", root / "tendril" / "cmake")
+        built = fmus.build_project(ROOT / "fmus", root / "robots" / "fmus", root / "robots" / "cmake")
         built += fmus.build_project(ROOT / "tests" / "robots" / "probe" / "fmu", root / "probe" / "fmus",
                                     root / "probe" / "cmake")
 
@@ -320,7 +321,8 @@ class Script:
 
 def misuse_script(model: str, vrs: dict[str, int]) -> Script:
     s = Script(vrs)
-    site_z = 0.931 if model == "Tendril" else 0.0
+    profile = PROFILES.get(model)
+    site_z = profile.site_1_start[2] if profile else 0.0
     # values outside the declared ranges, refused when set; non-finite parameters, refused at initialisation
     s.fresh()("set substep 1e-300", ERROR, log="outside its declared range")("set substep 1e-12", ERROR)
     s("set substep nan", ERROR, log="substep = nan: outside")("init", OK)
@@ -337,8 +339,8 @@ def misuse_script(model: str, vrs: dict[str, int]) -> Script:
     s("set obstacle_1_d 0", OK)("set pulse_1_shape 0.5", OK)("step 1e-3 1e-3", ERROR, log="pulse_1_shape = 0.5")
     s("set pulse_1_duration 0", OK)("step 1e-3 1e-3", OK)
     # a finite start rate too large for the state: the run ends in the error state
-    start_rate = "dtheta_x_start" if model == "Tendril" else "vel_x_start"
-    s.fresh(**{start_rate: 1.7e308})("init", OK)("step 0 1e-3", ERROR, log="non-finite")
+    s.fresh(**(profile.blow_up if profile else {"vel_x_start": 1.7e308}))("init", OK)
+    s("step 0 1e-3", ERROR, log="non-finite")
     s("step 1e-3 1e-3", ERROR)("save", ERROR)
     # the physics through contacts, friction, both pulse shapes and a sphere around the site (normal at the centre)
     s.fresh(friction_mu=0.4, contact_exponent=1.5, obstacle_1_nx=1.0, obstacle_1_d=0.001, obstacle_1_vy=0.1,
@@ -356,7 +358,7 @@ def misuse_script(model: str, vrs: dict[str, int]) -> Script:
     return s
 
 
-@pytest.mark.parametrize("model, version", [("Tendril", 3), ("Tendril", 2), ("Probe", 3), ("Probe", 2)])
+@pytest.mark.parametrize("model, version", [(m, v) for m in (*ROBOT_MODELS, "Probe") for v in (3, 2)])
 def test_fmi_calls_under_address_and_undefined_behaviour_sanitizers(sanitized, model, version):
     driver, libraries = sanitized
     library, token, vrs = libraries[model, version]

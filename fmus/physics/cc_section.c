@@ -16,6 +16,9 @@ static const double C3_SERIES[6] = {1.0 / 90, -1.0 / 1680, 1.0 / 75600, -1.0 / 5
 static const double S3_SERIES[6] = {1.0 / 15, -1.0 / 210, 1.0 / 7560, -1.0 / 498960, 1.0 / 51891840,
                                     -1.0 / 7783776000};
 
+static const double D1_SERIES[6] = {1.0 / 6, -1.0 / 120, 1.0 / 5040, -1.0 / 362880, 1.0 / 39916800,
+                                    -1.0 / 6227020800};
+
 static double even_series(const double coefficients[6], double t2) {
     double sum = coefficients[5];
     for (int i = 4; i >= 0; i--) sum = sum * t2 + coefficients[i];
@@ -30,6 +33,7 @@ void bend_functions(double t2, BendFunctions *f) {
         f->s2 = even_series(S2_SERIES, t2);
         f->c3 = even_series(C3_SERIES, t2);
         f->s3 = even_series(S3_SERIES, t2);
+        f->d1 = even_series(D1_SERIES, t2);
         return;
     }
     double t = sqrt(t2), sin_t = sin(t), cos_t = cos(t);
@@ -40,6 +44,7 @@ void bend_functions(double t2, BendFunctions *f) {
     f->s2 = (t * cos_t - sin_t) / t3;
     f->c3 = (t2 * cos_t - 5.0 * t * sin_t - 8.0 * cos_t + 8.0) / (t4 * t2);
     f->s3 = (-t2 * sin_t - 3.0 * t * cos_t + 3.0 * sin_t) / (t4 * t);
+    f->d1 = (1.0 - f->s1) / t2;
 }
 
 void cc_tip_position(double s, const double theta[2], const BendFunctions *f, double p[3]) {

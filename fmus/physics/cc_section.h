@@ -3,8 +3,9 @@
 #ifndef CC_SECTION_H
 #define CC_SECTION_H
 
+/* d1 = (1 - s1)/T^2 = (T - sin T)/T^3 is the third coefficient of SO(3)'s left Jacobian (for chained sections). */
 typedef struct {
-    double c1, s1, c2, s2, c3, s3;
+    double c1, s1, c2, s2, c3, s3, d1;
 } BendFunctions;
 
 /* The helpers of MODELS.md §2 at bending angle T = |theta|, given as T^2 (series below T = 0.5). */
