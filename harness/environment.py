@@ -29,8 +29,8 @@ def slots_needed(plan: Plan) -> SlotNeeds:
 
 
 def pulse_site(pulse: PulseImpact, robot: Robot) -> int:
-    """The 1-based site a pulse acts on (its `where`, default the robot's first site)."""
-    return robot.site_index(pulse.where) if pulse.where is not None else 1
+    """The 1-based site a pulse acts on (its `where`, default the robot's `impact_site` or first site)."""
+    return robot.site_index(pulse.where if pulse.where is not None else robot.default_site)
 
 
 class Environment:

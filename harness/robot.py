@@ -13,7 +13,7 @@ from harness.plant import PROJECT_ROOT
 
 ROBOT_DIR = PROJECT_ROOT / "fixtures" / "robots"
 _NAME = re.compile(r"[a-z][a-z0-9_]*")
-_KEYS = {"name", "fmu", "contract", "mapping", "sensors", "sites", "dut", "bus"}
+_KEYS = {"name", "fmu", "contract", "mapping", "sensors", "sites", "impact_site", "dut", "bus"}
 _BUS_KEYS = {"bitrate", "data_bitrate"}
 PACKAGED = "buscontract:"
 
@@ -45,10 +45,16 @@ class Robot:
     sites: tuple[str, ...]                 # contact sites 1..N of the FMU interface, by name
     dut: str | None                        # the robot's production DUT node, "module:Class"
     bus: BusSettings
+    impact_site: str = ""                  # where a plan's pulse acts when it names no site ("": the first)
 
     def site_index(self, name: str) -> int:
         """1-based index of a contact site (docs/fmu-interface.md)."""
         return self.sites.index(name) + 1
+
+    @property
+    def default_site(self) -> str:
+        """The site a pulse acts on when a plan names none: `impact_site`, else the first."""
+        return self.impact_site or self.sites[0]
 
     def signal_mapping(self):
         """The plant-side nodes' mapping (harness.bus.mapping.SignalMapping), checked against the contract."""
@@ -106,9 +112,12 @@ def load_robot(path: str | Path) -> Robot:
         fail("sites", "a non-empty list of site names (lower-case letters, digits and '_')")
     if len(set(sites)) != len(sites):
         fail("sites", "site names must be unique")
+    impact_site = data.get("impact_site", "")
+    if not isinstance(impact_site, str) or (impact_site and impact_site not in sites):
+        fail("impact_site", f"{impact_site!r} is not one of the sites ({', '.join(sites)})")
     return Robot(data["name"], path, str(data["fmu"]), _contract(data["contract"], path, fail),
                  _file(data["mapping"], path, "mapping", fail), _file(data["sensors"], path, "sensors", fail),
-                 tuple(sites), data.get("dut"), _bus(data.get("bus", {}), fail))
+                 tuple(sites), data.get("dut"), _bus(data.get("bus", {}), fail), impact_site)
 
 
 def _file(value: object, source: Path, key: str, fail) -> Path:

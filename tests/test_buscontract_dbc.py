@@ -1,5 +1,7 @@
 """The Tendril DBC against the contract: priority order of ids, ranges and resolutions against MODELS.md,
-not-available values, units, cycle times, E2E protection and the main-bus load."""
+not-available values, units, cycle times, E2E protection and the main-bus load. The rules every contract keeps
+(bit fields, not-available values, SI units, send types, the detector table) run over every robot's DBCs; the
+OctArm's own checks are in test_octarm_contract.py."""
 
 import math
 import re
@@ -14,6 +16,9 @@ from buscontract.frame_bits import bus_load, message_loads, worst_case_duration
 MAIN = load_database("tendril")
 DIAG = load_database("tendril", diag=True)
 ALL_MESSAGES = [*MAIN.messages, *DIAG.messages]
+CONTRACTS = ("tendril", "octarm")
+EVERY_CONTRACT_MESSAGE = [(contract, message) for contract in CONTRACTS for diag in (False, True)
+                          for message in load_database(contract, diag).messages]
 
 # MODELS.md §3–§4a: s = 0.931 m (box run 0.215 m; allowed 0.2–1.0 m), R = 5 mm, |θ| < 2π, T_max = 222 N,
 # σ_T = 0.05 N, encoder q_L swept 10–100 µm; motor positions/commands at least ±40 mm.
@@ -62,15 +67,25 @@ EXPECTED_CLASS = {
 }
 ONE_KHZ = {"Sync", "MotorCommand", "TensionCommand", "TendonLengths", "TendonTensions", "Heartbeat"}
 DETECTOR_IDS = ["lw", "lp", "lvn_raw", "lvn", "dim", "mo", "torque", "torque_rate"]
-SI_UNITS = {"", "m", "N", "rad", "s", "N.m", "m/s"}
+SI_UNITS = {"", "m", "N", "rad", "s", "N.m", "m/s", "Pa"}
 
 
 def all_signals():
     return [(message, signal) for message in ALL_MESSAGES for signal in message.signals]
 
 
+def every_contract_signal():
+    """(message, signal) over every robot's main and diag DBCs."""
+    return [(message, signal) for _, message in EVERY_CONTRACT_MESSAGE for signal in message.signals]
+
+
 def signal_id(item):
     return f"{item[0].name}.{item[1].name}"
+
+
+def contract_signal_id(item):
+    contract = next(c for c, m in EVERY_CONTRACT_MESSAGE if m is item[0])
+    return f"{contract}:{item[0].name}.{item[1].name}"
 
 
 def test_every_main_message_has_a_priority_class():
@@ -94,12 +109,12 @@ def test_main_bus_is_classic_can_with_11_bit_ids():
 
 
 def test_signal_order_is_start_bit_order():
-    for message in ALL_MESSAGES:
+    for _, message in EVERY_CONTRACT_MESSAGE:
         starts = [s.start for s in message.signals]
         assert starts == sorted(starts), message.name
 
 
-@pytest.mark.parametrize("item", all_signals(), ids=signal_id)
+@pytest.mark.parametrize("item", every_contract_signal(), ids=contract_signal_id)
 def test_range_is_carried_by_the_bit_field(item):
     message, signal = item
     layout = signal_layout(signal, message.length)
@@ -142,7 +157,7 @@ def test_every_sensor_signal_has_a_resolution_requirement():
 NA_RAW = re.compile(r"Not available: raw 0x([0-9A-F]+)")
 
 
-@pytest.mark.parametrize("item", all_signals(), ids=signal_id)
+@pytest.mark.parametrize("item", every_contract_signal(), ids=contract_signal_id)
 def test_not_available_value_is_documented_and_outside_the_range(item):
     message, signal = item
     comment = signal.comment or ""
@@ -166,13 +181,14 @@ def test_not_available_value_is_documented_and_outside_the_range(item):
         assert layout.not_available not in signal.choices
 
 
-@pytest.mark.parametrize("item", all_signals(), ids=signal_id)
+@pytest.mark.parametrize("item", every_contract_signal(), ids=contract_signal_id)
 def test_units_are_si(item):
     assert (item[1].unit or "") in SI_UNITS
 
 
-def test_detector_value_table_is_the_design_list():
-    detector = MAIN.get_message_by_name("ContactEventValue").get_signal_by_name("Detector")
+@pytest.mark.parametrize("contract", CONTRACTS)
+def test_detector_value_table_is_the_design_list(contract):
+    detector = load_database(contract).get_message_by_name("ContactEventValue").get_signal_by_name("Detector")
     assert [str(detector.choices[i]) for i in sorted(detector.choices)] == DETECTOR_IDS
     assert sorted(detector.choices) == list(range(len(DETECTOR_IDS)))
 
@@ -211,7 +227,7 @@ def test_diag_signals_come_from_the_dbc_attributes():
 
 
 def test_cycle_times_and_send_types():
-    for message in ALL_MESSAGES:
+    for _, message in EVERY_CONTRACT_MESSAGE:
         send_type = dbc_attribute(message, "GenMsgSendType")
         if send_type in ("Cyclic", "CyclicIfActive", "CyclicAndSpontaneous"):
             assert message.cycle_time, message.name

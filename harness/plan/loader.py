@@ -319,7 +319,8 @@ def _check_impacts(plan: Plan, robot: Robot, interface: PlantInterface, fail) ->
                 fail(f"impact[{i}].where", f"{impact.where!r} is not a contact site of the {robot.name} "
                                            f"({', '.join(robot.sites)})")
             if pulse_site(impact, robot) > interface.pulses.count:
-                fail(f"impact[{i}].where", f"the {robot.name} FMU takes no force pulse at {impact.where!r}")
+                fail(f"impact[{i}].where", f"the {robot.name} FMU takes no force pulse at "
+                                           f"{impact.where or robot.default_site!r}")
             if impact.t + impact.duration > duration:
                 fail(f"impact[{i}].t", f"the pulse [{impact.t}, {impact.t + impact.duration}] s ends after the run "
                                        f"({duration} s)")

@@ -111,7 +111,7 @@ class PulseImpact(Strict):
     direction: Vector3 = Field(description="unit vector, base frame")
     profile: Literal["half-sine", "rect"] = "half-sine"
     where: str | None = Field(None, description="contact site the pulse acts on (the robot description's names; "
-                                                "default: its first site)")
+                                                "default: its impact_site, else its first site)")
 
     @field_validator("direction")
     @classmethod
