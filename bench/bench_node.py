@@ -1,9 +1,9 @@
-"""The Tendril DUT node: µs per step of ContinuumNode (decode + E2E checks, estimation, five detectors, events,
+"""The continuum DUT node, for each robot. The Tendril: µs per step of ContinuumNode (decode + E2E checks, estimation, five detectors, events,
 goal tracking, inverse statics, command, diagnostics, heartbeat), measured in place in a closed-loop run, and the
 closed loop's real-time factor with this node, where the node's time goes (each stage's method timed in place;
 the timing wrappers themselves add 10–16 µs to the whole step), and the node alone, replaying the frames it received in
-that run from the run's own bus log with nothing else running between its steps. Prints figures; asserts
-nothing."""
+that run from the run's own bus log with nothing else running between its steps. The OctArm: the node's µs per
+sample and the closed loop's in a held run with taps (every detector, diag on). Prints figures; asserts nothing."""
 from __future__ import annotations
 
 import time
@@ -11,19 +11,27 @@ from collections import defaultdict
 from pathlib import Path
 
 from harness import fmus
-from harness.plan.loader import load_plan
+from harness.plan.loader import load_plan, load_plan_data
 from harness.bus.recorder import read_log
 from harness.runner import Run, RunOptions, WhenBuilt, run_plan
 
 PLAN = Path(__file__).resolve().parents[1] / "test_plans" / "tendril" / "moving-taps.toml"
+OCTARM_PLAN = {
+    "plan": {"name": "octarm-node-bench", "plant": "octarm", "duration": 10.0, "seed": 1},
+    "plant": {"inputs": {f"p_cmd_{i}": 3e5 for i in range(1, 10)}},
+    "operator": {"goal": "hold", "theta": [0.0, 0.0, 0.1, 0.0, 0.2, 0.1]},
+    "impact": [{"t": 2.0 + 2.0 * k, "duration": 0.02, "peak_force": 8.0, "direction": [1.0, 0.0, 0.0]}
+               for k in range(4)],
+    "dut": {"node": "contact.continuum:ContinuumNode", "preset": "tuned-static", "config": {"robot": "octarm"}},
+}
 
 
 REPEATS = 3     # this host's timing varies by ±20 % from run to run: report the best and the median
 
 
-def timed_run() -> tuple[float, float, float]:
+def timed_run(loaded=None) -> tuple[float, float, float]:
     """One closed-loop run: (node s per sample, loop s per step, simulated s per wall s)."""
-    run = Run(load_plan(PLAN), RunOptions())
+    run = Run(loaded or load_plan(PLAN), RunOptions())
     spent = [0.0]
 
     def build_and_time(run: Run) -> None:
@@ -48,7 +56,7 @@ STAGES = (  # (label, path from the node to the object, method)
     ("sensing: estimation + five detectors + event logic", "bank", "update"),
     ("  of which estimation: θ, low-pass, rates, J_θ", "bank.estimator", "update"),
     ("goal tracking", "tracker", "update"),
-    ("inverse statics", "statics", "motor_positions"),
+    ("inverse statics", "drive.statics", "motor_positions"),
     ("command: statics + E2E encode + send", "", "_command"),
     ("diagnostics frame (CAN FD)", "", "_send_diag"),
     ("reports: events, map, mode, version, diag, heartbeat", "", "_report"),
@@ -155,6 +163,15 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as out:
         alone = node_alone(Path(out))
     print(f"  the node alone, replaying the run's received frames back to back: {alone:.1f} us per sample")
+    octarm_bare = best(bare_us, 3, "OctArm")
+    runs = sorted(timed_run(load_plan_data(OCTARM_PLAN, "bench_node.py")) for _ in range(REPEATS))
+    node, loop, factor = (sorted(r[k] for r in runs) for k in range(3))
+    print(f"ContinuumNode on the OctArm (held, taps, tuned-static: lp, lvn, lvn_raw, dim, mo; diag on), best / median "
+          f"of {REPEATS} runs:")
+    print(f"  node: {node[0] * 1e6:.1f} / {node[REPEATS // 2] * 1e6:.1f} us per sample")
+    print(f"  closed loop: {factor[-1]:.1f}x / {factor[REPEATS // 2]:.1f}x real time, {loop[0] * 1e6:.0f} / "
+          f"{loop[REPEATS // 2] * 1e6:.0f} us per step = {loop[0] * 1e6 / octarm_bare:.1f}x the bare OctArm FMU step "
+          f"({octarm_bare:.1f} us)")
 
 
 if __name__ == "__main__":

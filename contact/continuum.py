@@ -1,8 +1,9 @@
-"""`contact.continuum:ContinuumNode` — the DUT for a tendon-driven continuum robot (the Tendril): it sees only the
-bus. Each step (on SYNC) it checks and decodes the sensor and goal frames, runs the detectors and the goal
-tracker, and sends motor commands, contact events, obstacle-map entries, diagnostics (`diag`), the heartbeat, its
-mode and its version. A lost, frozen or corrupted sensor frame is counted and never becomes a contact event; a
-SYNC or goal frame that does not decode (wrong length) is counted and ignored.
+"""`contact.continuum:ContinuumNode` — the DUT for a continuum robot (`config.robot`, one of contact.robots: the
+tendon-driven Tendril, the default, or the pneumatic OctArm): it sees only the bus. Each step (on SYNC) it checks
+and decodes the sensor and goal frames, runs the detectors and the goal tracker, and sends its actuator commands,
+contact events, obstacle-map entries, diagnostics (`diag`), the heartbeat, its mode and its version. A lost,
+frozen or corrupted sensor frame is counted and never becomes a contact event; a SYNC or goal frame that does not
+decode (wrong length) is counted and ignored.
 Runs in-process under the rig or as its own process: `python -m contact.continuum --bus hub`."""
 from __future__ import annotations
 
@@ -18,20 +19,20 @@ from buscontract.goals import goal_message_names
 from buscontract.e2e import E2EChecker, E2ESender, FrameStatus
 from buscontract.events import ContactEvent, EventEncoder, FrameStatusCounts, MapEntry
 from buscontract.dutprocess import run_dut_process
-from buscontract.frames import BRS, ERROR, FD, frame_io
+from buscontract.frames import BRS, ERROR, FD, codec_flags, frame_io
 from buscontract.sync import Heartbeat, SyncConvention
-from contact.controller import GoalTracker, InverseStatics, ObstacleMap, SectionModel
+from contact.controller import GoalTracker, ObstacleMap
+from contact.robots import find_continuum_robot
 from contact.sensing import DetectorBank
 
-VERSION = (0, 1, 0)
+VERSION = (0, 2, 0)
 CONTRACT = "tendril"                # the contract key (buscontract) this node speaks unless config.robot names one
-CONTRACT_VERSION = (1, 1)           # the bus contract this node was written against (its Version frame says so)
+#: the bus contract of each robot this node was written against (its Version frame says so)
+CONTRACT_VERSIONS = {"tendril": (1, 1), "octarm": (1, 0)}
+CONTRACT_VERSION = CONTRACT_VERSIONS[CONTRACT]
 EVENT_SPACING_NS = 10_000_000       # the contract's minimum interval between contact events
 GUARD_SAMPLES = 12                  # after a bad or missing sensor frame, no event for this many samples
 MODE_IDS = {"idle": 0, "hold": 1, "move_to": 2, "circumnutation": 3, "trajectory": 4, "tap": 5, "safe_stop": 6}
-# The DUT's own nominal drive model for inverse statics (MODELS.md §4a values; a plan's [dut] config may set them).
-CONTROLLER_DEFAULTS: dict[str, Any] = {"k_t": 5000.0, "actuation": "position"}
-CONFIG_KEYS = {"robot", "thresholds", *CONTROLLER_DEFAULTS}
 
 
 class ContinuumNode:
@@ -44,21 +45,23 @@ class ContinuumNode:
         # the frame-level API (buscontract.frames) where the bus has it, adapters over python-can otherwise
         self._send_frame, self._drain_frames = frame_io(bus)
         self._send_diag_frame = frame_io(diag)[0] if diag is not None else None
-        config = {**CONTROLLER_DEFAULTS, **(config or {})}
-        unknown = set(config) - CONFIG_KEYS
+        self.robot = (config or {}).get("robot", CONTRACT)
+        robot = self.continuum = find_continuum_robot(self.robot)
+        config = {**robot.config_defaults, **(config or {})}
+        known = {"robot", "thresholds", *robot.config_defaults}
+        unknown = set(config) - known
         if unknown:
-            raise ValueError(f"ContinuumNode: unknown config key(s) {', '.join(sorted(unknown))} "
-                             f"(known: {', '.join(sorted(CONFIG_KEYS))})")
-        if config["actuation"] not in ("position", "tension"):
-            raise ValueError(f"ContinuumNode: config.actuation = {config['actuation']!r} is not position or tension")
-        self.robot = config.get("robot", CONTRACT)
+            raise ValueError(f"ContinuumNode: unknown config key(s) {', '.join(sorted(unknown))} for the {self.robot} "
+                             f"(known: {', '.join(sorted(known))})")
+        if config["actuation"] not in robot.commands:
+            raise ValueError(f"ContinuumNode: config.actuation = {config['actuation']!r} is not one of the "
+                             f"{self.robot}'s: {', '.join(robot.commands)}")
+        self.contract_version = CONTRACT_VERSIONS[self.robot]
         self.bank = DetectorBank.from_preset(self.robot, preset or "tuned-static", config.get("thresholds"))
         self.thresholds = self.bank.thresholds()
-        model = self.bank.model
-        self.statics = InverseStatics(SectionModel(model.s, model.R, model.EI, float(config["k_t"]), model.T0,
-                                                   model.m_tip, tuple(model.g)), self.bank.gravity_moment)
         self.actuation = config["actuation"]
-        self.tracker = GoalTracker()
+        self.drive = robot.actuation(self.bank.preset, config)
+        self.tracker = GoalTracker(self.bank.model.sections)
         self.map = ObstacleMap()
         self._wire()
         self.sync: Any = None
@@ -66,7 +69,7 @@ class ContinuumNode:
         self.missing_frames = 0            # sensor frames in the counter gaps (`frames` counts only arrivals)
         self.unreadable = Counter()        # SYNC and goal frames that do not decode, by message
         self._guard = GUARD_SAMPLES        # no events until the filters have settled
-        self._lengths = self._tensions = None
+        self._lengths = self._efforts = None
         self._queued_events: deque[ContactEvent] = deque()
         self._last_event_ns: int | None = None
         self.events_sent = 0
@@ -76,15 +79,16 @@ class ContinuumNode:
         self.codecs = codecs
         self.sync_convention = SyncConvention.for_robot(self.robot)
         self._heartbeats: dict[tuple[int, bool, bool], bytes] = {}
-        self.checkers = {codecs[name].frame_id: (name, E2EChecker(codecs[name]))
-                         for name in ("TendonLengths", "TendonTensions", "MotorPositions")}
+        robot = self.continuum
+        self.checkers = {codecs[name].frame_id: (name, E2EChecker(codecs[name])) for name in robot.sensor_messages}
+        self._data_widths = {name: len(codecs[name].signal_names) - len(_e2e_signals(checker))
+                             for name, checker in self.checkers.values()}
         goals = goal_message_names(self.robot)
         self.goal_names = goals
         self.goal_ids = {codecs[message].frame_id: goal for goal, message in goals.items()}
-        self.trajectory_checker = E2EChecker(codecs[goals["trajectory"]])
+        self.trajectory_checker = E2EChecker(codecs[goals["trajectory"]]) if "trajectory" in goals else None
         self.estop_checker = E2EChecker(codecs[goals["estop"]])
-        command = "MotorCommand" if self.actuation == "position" else "TensionCommand"
-        self.command = E2ESender(codecs[command])
+        self.command = E2ESender(codecs[robot.commands[self.actuation]])
         layouts = [self.command.codec.layouts[self.command.codec.index(n)] for n in self.command.data_signals]
         self._command_limits = [(-math.inf if f.minimum is None else f.minimum,
                                  math.inf if f.maximum is None else f.maximum) for f in layouts]
@@ -93,6 +97,7 @@ class ContinuumNode:
         self.diag_codec = codecs_for(self.robot, diag=True, strict=False)["DetectorOutputs"] if self.diag else None
         if self.diag_codec is not None:
             self._diag_detectors, self._diag_order = self._diag_layout()
+        self._command_flags = codec_flags(self.command.codec)
         self.mode_codec = codecs["ControllerMode"]
         self.version_codec = codecs["Version"]
         self.stopped = False
@@ -121,10 +126,10 @@ class ContinuumNode:
             if not check.usable:
                 return
         values = checker.codec.decode(data)
-        if name == "TendonLengths":
-            self._lengths = values[:3]
-        elif name == "TendonTensions":
-            self._tensions = values[:3]
+        if name == self.continuum.length_message:
+            self._lengths = values[:self._data_widths[name]]
+        elif name == self.continuum.effort_message:
+            self._efforts = values[:self._data_widths[name]]
 
     def _goal(self, goal: str, data: bytes) -> None:
         now = self._now_s()
@@ -136,10 +141,12 @@ class ContinuumNode:
         if goal == "trajectory" and not self.trajectory_checker.check(data).usable:
             return
         values = codec.decode(data)
+        bends = 2 * self.bank.model.sections
         if goal == "hold":
-            self.tracker.hold((values[0], values[1]), now)
+            self.tracker.hold(tuple(values[:bends]), now, self._goal_lengths(values[:bends], values[bends:]))
         elif goal == "move_to":
-            self.tracker.move_to((values[0], values[1]), values[2], now)
+            *lengths, duration = values[bends:len(codec.signal_names)]
+            self.tracker.move_to(tuple(values[:bends]), duration, now, self._goal_lengths(values[:bends], lengths))
         elif goal == "circumnutation":
             self.tracker.circumnutate(values[0], values[1], bool(values[2]), now)
         elif goal == "trajectory":
@@ -152,21 +159,28 @@ class ContinuumNode:
         elif goal == "enable":
             self.tracker.enabled = bool(values[0])
 
+    def _goal_lengths(self, bends, lengths) -> tuple[float, ...] | None:
+        """The goal's section lengths (extensible sections; 0 = the actuation's nominal one at these bends)."""
+        if not lengths:
+            return None
+        nominal = self.drive.nominal_lengths(bends) if any(value <= 0.0 for value in lengths) else None
+        return tuple(value if value > 0.0 else nominal[j] for j, value in enumerate(lengths))
+
     def _now_s(self) -> float:
         return self.sync.time_ns / 1e9 if self.sync is not None else 0.0
 
     # --- the step --------------------------------------------------------------------------------------------
 
     def step(self, now_ns: int) -> None:
-        self._lengths = self._tensions = None
+        self._lengths = self._efforts = None
         for frame_id, flags, data in self._drain_frames():
             if not flags & ERROR:
                 self._receive(frame_id, data)
         if self.sync is None:
             return
         t_ns = self.sync.time_ns
-        if self._lengths is not None and self._tensions is not None:
-            self.bank.update(t_ns, self._lengths, self._tensions)
+        if self._lengths is not None and self._efforts is not None:
+            self.bank.update(t_ns, self._lengths, self._efforts)
             self._detect(t_ns)
         else:
             self._guard = GUARD_SAMPLES
@@ -180,19 +194,21 @@ class ContinuumNode:
             self.bank.discard_events()
             return
         if self.bank.onsets():  # react at once: back off (tap mode), note where the tip is
-            self.tracker.on_contact(self.bank.theta, t_ns / 1e9)
+            self.tracker.on_contact(self.bank.bends, t_ns / 1e9)
             self.map.add(self.bank.tip_position())
         self._queued_events.extend(self.bank.take_events())
 
     def _command(self, t_ns: int) -> None:
-        theta = self.tracker.update(t_ns / 1e9)
+        bends, lengths = self.tracker.update(t_ns / 1e9), self.tracker.lengths
         if self.stopped or not self.tracker.enabled:
-            theta = self.bank.theta if self.bank.valid else theta
-        values = self.statics.motor_positions(theta) if self.actuation == "position" else self.statics.tensions(theta)
+            if self.bank.valid:   # hold where the robot is
+                bends, lengths = self.bank.bends, self.bank.section_lengths
+        values = self.drive.command(bends, lengths)
         held = [min(max(v, low), high) for v, (low, high) in zip(values, self._command_limits)]
         if held != list(values):
             self.saturated += 1
-        self._send(self.command.codec.frame_id, self.command.encode(held))
+        self.bank.commanded(held)
+        self._send(self.command.codec.frame_id, self.command.encode(held), self._command_flags)
 
     def _report(self, t_ns: int) -> None:
         if self._queued_events and (self._last_event_ns is None
@@ -210,10 +226,10 @@ class ContinuumNode:
         if t_ns % 100_000_000 == 0:
             mode = "safe_stop" if self.stopped else ("tap" if self.tracker.tap else self.tracker.goal.kind)
             self._send(self.mode_codec.frame_id, self.mode_codec.encode(
-                (MODE_IDS.get(mode, 0), int(self.actuation == "tension"), 0)))
+                (MODE_IDS.get(mode, 0), self.continuum.mode_ids[self.actuation], 0)))
             self._send(*self.events.frame_status(self.frame_status()))
         if t_ns % 1_000_000_000 == 0:
-            self._send(self.version_codec.frame_id, self.version_codec.encode((*CONTRACT_VERSION, *VERSION, 0)))
+            self._send(self.version_codec.frame_id, self.version_codec.encode((*self.contract_version, *VERSION, 0)))
         if self.diag is not None:
             self._send_diag(t_ns)
         self._send(self.sync_convention.heartbeat.frame_id,
@@ -258,8 +274,12 @@ class ContinuumNode:
         places.update({flags[detector]: 5 + len(outputs) + k for k, detector in enumerate(outputs)})
         return detectors, [places[name] for name in self.diag_codec.signal_names]
 
-    def _send(self, frame_id: int, data: bytes) -> None:
-        self._send_frame(frame_id, data, 0)    # classic frames with 11-bit ids (D-dut layout)
+    def _send(self, frame_id: int, data: bytes, flags: int = 0) -> None:
+        self._send_frame(frame_id, data, flags)    # 11-bit ids; classic unless the DBC makes the message FD
+
+
+def _e2e_signals(checker: E2EChecker) -> list[int]:
+    return [i for i in (checker.layout.counter_index, checker.layout.crc_index) if i is not None]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,7 +1,9 @@
-"""Goal tracking for a tendon-driven continuum section: the operator's goals (hold, move_to, circumnutation,
-trajectory, tap) become a bend setpoint θ_d(t), and inverse statics turns it into motor reel-ins (position mode)
-or tensions (tension mode). In tap mode a detected contact makes the section back off and tap again
-(paper 1 §III-B); every contact location goes into the obstacle map."""
+"""Goal tracking for a continuum robot of one or more sections: the operator's goals (hold, move_to,
+circumnutation, trajectory, tap) become a bend setpoint θ_d(t) for every section (θx, θy per section, base to tip)
+and, for extensible sections, their lengths; the robot's actuation (contact.robots) turns it into commands. The
+Tendril's inverse statics (motor reel-ins or tensions) is here. Circumnutation and tapping move the distal
+section: in tap mode a detected contact makes it back off and tap again (paper 1 §III-B); every contact location
+goes into the obstacle map."""
 from __future__ import annotations
 
 import math
@@ -72,54 +74,65 @@ class InverseStatics:
         return tuple(t + common for t in tension)  # type: ignore[return-value]
 
 
+Bends = tuple[float, ...]      # (θx, θy) per section, base to tip
+
+
 @dataclass
 class TapState:
     depth: float
     period: float
     remaining: int | None          # None: until the run ends
-    contact_theta: Vector2 | None = None
+    contact_theta: Bends | None = None
     started_at: float = 0.0
 
 
 @dataclass
 class Goal:
     kind: str = "idle"
-    theta: Vector2 = (0.0, 0.0)
-    start_theta: Vector2 = (0.0, 0.0)
+    theta: Bends = (0.0, 0.0)
+    start_theta: Bends = (0.0, 0.0)
     start_time: float = 0.0
     duration: float = 0.0
     bend: float = 0.0
     period: float = 1.0
     clockwise: bool = False
+    lengths: tuple[float, ...] | None = None   # extensible sections' lengths (None: the actuation's choice)
 
 
 RAMP_PERIODS = 0.5     # circumnutation grows its bend over this many periods (no step at the start)
 
 
 class GoalTracker:
-    """θ_d(t) from the current goal; tap mode overlays back-off-and-return cycles after each contact."""
+    """θ_d(t) from the current goal for `sections` sections; tap mode overlays back-off-and-return cycles of the
+    distal section after each contact. `lengths` are the current goal's section lengths."""
 
-    def __init__(self) -> None:
-        self.goal = Goal()
+    def __init__(self, sections: int = 1) -> None:
+        rest = (0.0,) * (2 * sections)
+        self.goal = Goal(theta=rest, start_theta=rest)
         self.tap: TapState | None = None
         self.enabled = True
-        self.setpoint: Vector2 = (0.0, 0.0)
+        self.setpoint: Bends = rest
         self.paused = 0.0            # time the base motion stood still while tapping [s]
         self._last_update: float | None = None
 
-    def hold(self, theta: Vector2, now: float) -> None:
-        self.goal = Goal("hold", theta, self.setpoint, now)
+    @property
+    def lengths(self) -> tuple[float, ...] | None:
+        return self.goal.lengths
 
-    def move_to(self, theta: Vector2, duration: float, now: float) -> None:
-        self.goal = Goal("move_to", theta, self.setpoint, now, duration)
+    def hold(self, theta: Bends, now: float, lengths: tuple[float, ...] | None = None) -> None:
+        self.goal = Goal("hold", tuple(theta), self.setpoint, now, lengths=lengths)
+
+    def move_to(self, theta: Bends, duration: float, now: float, lengths: tuple[float, ...] | None = None) -> None:
+        self.goal = Goal("move_to", tuple(theta), self.setpoint, now, duration, lengths=lengths)
 
     def circumnutate(self, bend: float, period: float, clockwise: bool, now: float) -> None:
+        """The distal section circles; the sections below hold where the setpoint has them."""
         self.paused = 0.0
         self.goal = Goal("circumnutation", self.setpoint, self.setpoint, now, bend=bend, period=period,
-                         clockwise=clockwise)
+                         clockwise=clockwise, lengths=self.goal.lengths)
 
-    def trajectory_point(self, theta: Vector2, now: float) -> None:
-        self.goal = Goal("trajectory", theta, theta, now)
+    def trajectory_point(self, theta: Bends, now: float) -> None:
+        self.goal = Goal("trajectory", tuple(theta), tuple(theta), now, lengths=self.goal.lengths)
 
     def start_tapping(self, depth: float, period: float, count: int) -> None:
         self.tap = TapState(depth, period, count or None)
@@ -127,7 +140,7 @@ class GoalTracker:
     def stop_tapping(self) -> None:
         self.tap = None
 
-    def on_contact(self, theta: Vector2, now: float) -> None:
+    def on_contact(self, theta: Bends, now: float) -> None:
         """A detected contact at bend θ: in tap mode, start a back-off-and-return cycle from there."""
         if self.tap is not None and (self.tap.remaining is None or self.tap.remaining > 0):
             if self.tap.contact_theta is None:
@@ -136,7 +149,7 @@ class GoalTracker:
                 if self.tap.remaining is not None:
                     self.tap.remaining -= 1
 
-    def update(self, now: float) -> Vector2:
+    def update(self, now: float) -> Bends:
         tapping = self.tap is not None and self.tap.contact_theta is not None
         if tapping and self._last_update is not None:
             self.paused += now - self._last_update
@@ -145,21 +158,20 @@ class GoalTracker:
         self.setpoint = self._tapping(base, now) if self.tap is not None else base
         return self.setpoint
 
-    def _base(self, now: float) -> Vector2:
+    def _base(self, now: float) -> Bends:
         goal = self.goal
         if goal.kind == "move_to" and goal.duration > 0:
             a = min(1.0, (now - goal.start_time) / goal.duration)
             a = a * a * (3.0 - 2.0 * a)  # smoothstep: no velocity jump at either end
-            return (goal.start_theta[0] + a * (goal.theta[0] - goal.start_theta[0]),
-                    goal.start_theta[1] + a * (goal.theta[1] - goal.start_theta[1]))
+            return tuple(start + a * (end - start) for start, end in zip(goal.start_theta, goal.theta))
         if goal.kind == "circumnutation":
             elapsed = now - goal.start_time - self.paused
             bend = goal.bend * min(1.0, elapsed / (RAMP_PERIODS * goal.period))
             phase = 2.0 * math.pi * elapsed / goal.period * (-1.0 if goal.clockwise else 1.0)
-            return bend * math.cos(phase), bend * math.sin(phase)
+            return (*goal.theta[:-2], bend * math.cos(phase), bend * math.sin(phase))
         return goal.theta
 
-    def _tapping(self, base: Vector2, now: float) -> Vector2:
+    def _tapping(self, base: Bends, now: float) -> Bends:
         """Back off from the contact bend by `depth` (towards the straight pose) and return, over one tap period;
         the base motion waits meanwhile, so the next approach touches the same spot again."""
         tap = self.tap
@@ -169,12 +181,12 @@ class GoalTracker:
         if elapsed >= tap.period:
             tap.contact_theta = None
             return base
-        cx, cy = tap.contact_theta
+        *below, cx, cy = tap.contact_theta
         norm = math.hypot(cx, cy)
         back = tap.depth * math.sin(math.pi * elapsed / tap.period)
         if norm < 1e-9:
-            return cx, cy
-        return cx - back * cx / norm, cy - back * cy / norm
+            return (*below, cx, cy)
+        return (*below, cx - back * cx / norm, cy - back * cy / norm)
 
 
 @dataclass

@@ -1,5 +1,6 @@
-"""The contact detectors (MODELS.md §3, §6), one class per DESIGN.md detector id in the DETECTORS registry; their
-model arithmetic takes floats or arrays alike, so contact.offline runs the very same expressions."""
+"""The contact detectors (MODELS.md §3, §6), one class per DESIGN.md detector id in each robot's DETECTORS registry
+(a robot's `mo` is not the Tendril's `mo`); the Tendril's model arithmetic takes floats or arrays alike, so
+contact.offline runs the very same expressions. The OctArm's own detectors are in contact.muscles."""
 from __future__ import annotations
 
 import math
@@ -13,28 +14,33 @@ from contact.presets import Preset, TendrilModel
 NAN = math.nan
 NAN3 = (NAN, NAN, NAN)
 
-DETECTORS: dict[str, type[Detector]] = {}
+DETECTORS: dict[str, dict[str, type[Detector]]] = {}   # robot -> DESIGN.md detector id -> class
 
 
-def register_detector(detector_id: str) -> Callable[[type[Detector]], type[Detector]]:
-    """Class decorator: registers a Detector subclass under its DESIGN.md detector id."""
+def register_detector(detector_id: str, robots: tuple[str, ...] = ("tendril",)
+                      ) -> Callable[[type[Detector]], type[Detector]]:
+    """Class decorator: registers a Detector subclass under its DESIGN.md detector id for each of `robots`."""
     def register(cls: type[Detector]) -> type[Detector]:
-        if detector_id in DETECTORS:
-            raise ValueError(f"detector {detector_id!r} is already registered ({DETECTORS[detector_id].__name__})")
+        for robot in robots:
+            table = DETECTORS.setdefault(robot, {})
+            if detector_id in table:
+                raise ValueError(f"detector {detector_id!r} is already registered for the {robot} "
+                                 f"({table[detector_id].__name__})")
+            table[detector_id] = cls
         cls.id = detector_id
-        DETECTORS[detector_id] = cls
         return cls
     return register
 
 
 def build_detectors(preset: Preset, ids: Iterable[str] | None = None) -> dict[str, Detector]:
-    """The detectors a preset lists thresholds for (or just `ids`), in registry order."""
+    """The detectors a preset lists thresholds for (or just `ids`), in the robot's registry order."""
+    registry = DETECTORS.get(preset.robot, {})
     wanted = list(preset.thresholds if ids is None else ids)
-    unknown = [i for i in wanted if i not in DETECTORS]
+    unknown = [i for i in wanted if i not in registry]
     if unknown:
-        raise ValueError(f"preset {preset.name!r}: no detector registered for {', '.join(unknown)} "
-                         f"(registered: {', '.join(DETECTORS)})")
-    return {i: DETECTORS[i](preset) for i in DETECTORS if i in wanted}
+        raise ValueError(f"preset {preset.name!r}: no {preset.robot} detector registered for {', '.join(unknown)} "
+                         f"(registered: {', '.join(registry)})")
+    return {i: registry[i](preset) for i in registry if i in wanted}
 
 
 class Detector:
@@ -119,9 +125,10 @@ class LostWrench(Detector):
         return math.sqrt(rx * rx + ry * ry)
 
 
-@register_detector("lvn_raw")
+@register_detector("lvn_raw", robots=("tendril", "octarm"))
 class LengthVelocityNormRaw(Detector):
-    """‖dL_n − dL_{n−1}‖/T_s on the raw lengths [m/s] (paper 1, eq. 6)."""
+    """‖dL_n − dL_{n−1}‖/T_s on the raw lengths [m/s] (paper 1, eq. 6): the section's three, the distal one's on a
+    chain."""
 
     unit = "m/s"
 
@@ -132,7 +139,7 @@ class LengthVelocityNormRaw(Detector):
         return math.sqrt(r1 * r1 + r2 * r2 + r3 * r3)
 
 
-@register_detector("lvn")
+@register_detector("lvn", robots=("tendril", "octarm"))
 class LengthVelocityNorm(Detector):
     """‖dL_n − dL_{n−1}‖/T_s on the low-passed lengths [m/s]."""
 
@@ -145,10 +152,11 @@ class LengthVelocityNorm(Detector):
         return math.sqrt(r1 * r1 + r2 * r2 + r3 * r3)
 
 
-@register_detector("dim")
+@register_detector("dim", robots=("tendril", "octarm"))
 class DynamicImpactModel(Detector):
-    """m ‖J(q_n)(q̇_n − q̇_{n−w})‖/(w T_s) [N] = m ‖Δv_tip‖/Δt at q_n (MODELS.md D3); `.direction` is the unit
-    vector of J(q_n)(q̇_n − q̇_{n−w}) (the force on the robot), NaN when invalid, zero when the change is zero."""
+    """m ‖J(q_n)(q̇_n − q̇_{n−w})‖/(w T_s) [N] = m ‖Δv_tip‖/Δt at q_n (MODELS.md D3), over the coordinates of the
+    (distal) section with its own J (`state.dim_rates`, `state.dim_velocity`); `.direction` is the unit vector of
+    the velocity change (the force on the robot, base frame), NaN when invalid, zero when the change is zero."""
 
     unit = "N"
 
@@ -157,23 +165,21 @@ class DynamicImpactModel(Detector):
         settings = preset.settings
         self.window = settings.dim_window
         self.impulse_duration = settings.dim_window * settings.sample_time
-        self._scale = preset.model.m_tip / self.impulse_duration
-        self._rates_x = [0.0] * (self.window + 1)     # filtered θ̇ by sample index modulo w + 1
-        self._rates_y = [0.0] * (self.window + 1)
+        self._scale = preset.model.dim_mass / self.impulse_duration
+        self._rates: list[tuple[float, ...]] = [()] * (self.window + 1)   # filtered rates by sample index mod w + 1
         self.direction: tuple[float, float, float] = NAN3
 
     def _evaluate(self, state: SampleState) -> float:
         self.direction = NAN3
         if not state.valid:
             return NAN
-        dqx, dqy = state.dtheta_f
+        rates = state.dim_rates
         size = self.window + 1
-        self._rates_x[state.n % size] = dqx
-        self._rates_y[state.n % size] = dqy
+        self._rates[state.n % size] = rates
         if not (state.settled and state.run >= self.window):
             return NAN
-        old = (state.n - self.window) % size
-        vx, vy, vz = jacobian_times(state.jacobian, dqx - self._rates_x[old], dqy - self._rates_y[old])
+        old = self._rates[(state.n - self.window) % size]
+        vx, vy, vz = state.dim_velocity([now - then for now, then in zip(rates, old)])
         norm = math.sqrt(vx * vx + vy * vy + vz * vz)
         self.direction = (vx / norm, vy / norm, vz / norm) if norm > 0.0 else (0.0, 0.0, 0.0)
         return self._scale * norm

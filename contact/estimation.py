@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from contact.kinematics import Jacobian, jacobian, tendon_moment, theta_from_length_changes
+from contact.kinematics import (Jacobian, jacobian, jacobian_times, tendon_moment, theta_from_length_changes,
+                                tip_position)
 from contact.presets import Preset
 
 NAN = math.nan
@@ -108,6 +109,25 @@ class SampleState:
         self.tension_moment: tuple[float, float] = (NAN, NAN)              # R Uᵀ T_meas [N·m]
         self.tension_moment_f: tuple[float, float] = (NAN, NAN)
 
+    @property
+    def bends(self) -> tuple[float, float]:
+        """The pose a goal tracker works in: the filtered bend."""
+        return self.theta_f
+
+    @property
+    def section_lengths(self) -> None:
+        """An inextensible section's length is the model's, not an estimate."""
+        return None
+
+    @property
+    def dim_rates(self) -> tuple[float, float]:
+        """The rates whose change the DIM weighs: the filtered θ̇."""
+        return self.dtheta_f
+
+    def dim_velocity(self, change) -> tuple[float, float, float]:
+        """The tip velocity of a rate change: J_θ Δθ̇."""
+        return jacobian_times(self.jacobian, change[0], change[1])
+
 
 class Estimator:
     """Turns each sample (time, dL_1..3, T_1..3) into a SampleState; one instance per section."""
@@ -144,6 +164,14 @@ class Estimator:
         if self._t0 is None:
             self._t0 = t
         return round((t - self._t0) / self.sample_time)
+
+    def tip_position(self) -> tuple[float, float, float]:
+        """The tip at the filtered bend (NaN while the lengths are not valid)."""
+        theta = self.state.theta_f if self.state.valid else (NAN, NAN)
+        return tuple(tip_position(self.s, *theta))  # type: ignore[return-value]
+
+    def commanded(self, values: Sequence[float]) -> None:
+        """The node's latest commands: the Tendril's detectors do not use them."""
 
     def _update_lengths(self, state: SampleState, n: int, lengths: Sequence[float] | None) -> None:
         track = self.lengths

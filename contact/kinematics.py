@@ -97,6 +97,14 @@ def _jacobian_helpers(T2: float) -> tuple[float, float, float]:
     return _c1_closed(*args), _c2_closed(*args), _s2_closed(*args)
 
 
+def section_helpers(T2: float) -> tuple[float, float, float, float]:
+    """(c1, s1, c2, s2), unrolled for the per-sample path of an extensible section's frame and Jacobian."""
+    if T2 < _SERIES_LIMIT_SQUARED:
+        return _poly(_C1, T2), _poly(_S1, T2), _poly(_C2, T2), _poly(_S2, T2)
+    args = _trig(T2)
+    return _c1_closed(*args), _s1_closed(*args), _c2_closed(*args), _s2_closed(*args)
+
+
 def _rate_helpers(T2: float) -> tuple[float, float, float, float]:
     """(c2, s2, c3, s3), unrolled for the per-sample path."""
     if T2 < _SERIES_LIMIT_SQUARED:

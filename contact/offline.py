@@ -21,7 +21,7 @@ OFFLINE: dict[str, Callable[[OfflineEstimate], Output]] = {}
 def offline_detector(detector_id: str) -> Callable:
     """Registers the vectorised twin of an online detector."""
     def register(function: Callable[[OfflineEstimate], Output]) -> Callable[[OfflineEstimate], Output]:
-        if detector_id not in DETECTORS:
+        if detector_id not in DETECTORS["tendril"]:  # the offline twins are the Tendril's
             raise ValueError(f"offline detector {detector_id!r} has no online detector")
         OFFLINE[detector_id] = function
         return function

@@ -33,8 +33,57 @@ class TendrilModel:
         """Bending stiffness EI/s [N·m/rad]."""
         return self.EI / self.s
 
+    @property
+    def sections(self) -> int:
+        return 1
 
-MODEL_TYPES: dict[str, type] = {"tendril": TendrilModel}
+    @property
+    def dim_mass(self) -> float:
+        """The mass the DIM assumes at the tip [kg]."""
+        return self.m_tip
+
+
+@dataclass(frozen=True)
+class OctArmModel:
+    """The OctArm as the DUT assumes it (MODELS.md §4b): three extensible sections with point masses at their
+    tips, three McKibben extensor groups per section (n_par muscles each), base to tip."""
+
+    mass: tuple[float, float, float]
+    R: tuple[float, float, float]
+    n_par: tuple[float, float, float]
+    L0: float
+    braid_angle: float
+    rest_diameter: float
+    k_m: float
+    c_m: float
+    B_axial: float
+    B_bend: float
+    p_max: float
+    p_nominal: float
+    g: tuple[float, float, float]
+
+    @property
+    def sections(self) -> int:
+        return len(self.mass)
+
+    @property
+    def fiber_length(self) -> float:
+        """b = L0/cos β0 [m]."""
+        return self.L0 / math.cos(self.braid_angle)
+
+    @property
+    def area(self) -> float:
+        """A0 = π D0²/4 with D0 = rest_diameter/sin β0 [m²]."""
+        full = self.rest_diameter / math.sin(self.braid_angle)
+        return 0.25 * math.pi * full * full
+
+    @property
+    def dim_mass(self) -> float:
+        """The DIM's mass: the distal section's tip mass [kg] (MODELS.md §3)."""
+        return self.mass[-1]
+
+
+MODEL_TYPES: dict[str, type] = {"tendril": TendrilModel, "octarm": OctArmModel}
 
 
 @dataclass(frozen=True)
@@ -66,7 +115,7 @@ class Preset:
     name: str
     description: str
     source: Path
-    model: TendrilModel
+    model: TendrilModel | OctArmModel
     settings: Settings
     thresholds: Mapping[str, float]
 
@@ -96,10 +145,21 @@ _SETTING_CHECKS: dict[str, tuple[typing.Callable[[Any], bool], str]] = {
 _MODEL_CHECKS: dict[str, tuple[typing.Callable[[Any], bool], str]] = {
     "s": (lambda v: v > 0.0, "must be > 0"),
     "m_tip": (lambda v: v > 0.0, "must be > 0"),
-    "R": (lambda v: v > 0.0, "must be > 0"),
+    "R": (lambda v: all(x > 0.0 for x in v) if isinstance(v, tuple) else v > 0.0, "must be > 0"),
     "EI": (lambda v: v > 0.0, "must be > 0"),
     "B": (lambda v: v >= 0.0, "must be >= 0"),
     "T0": (lambda v: v >= 0.0, "must be >= 0"),
+    "mass": (lambda v: all(x > 0.0 for x in v), "every value must be > 0"),
+    "n_par": (lambda v: all(x >= 1.0 and x == int(x) for x in v), "every value must be a whole number >= 1"),
+    "L0": (lambda v: v > 0.0, "must be > 0"),
+    "braid_angle": (lambda v: 0.0 < v < 0.5 * math.pi, "must lie strictly between 0 and pi/2"),
+    "rest_diameter": (lambda v: v > 0.0, "must be > 0"),
+    "k_m": (lambda v: v >= 0.0, "must be >= 0"),
+    "c_m": (lambda v: v >= 0.0, "must be >= 0"),
+    "B_axial": (lambda v: v >= 0.0, "must be >= 0"),
+    "B_bend": (lambda v: v >= 0.0, "must be >= 0"),
+    "p_max": (lambda v: v > 0.0, "must be > 0"),
+    "p_nominal": (lambda v: v > 0.0, "must be > 0"),
 }
 
 

@@ -1,16 +1,15 @@
-"""The DUT's sensing pipeline for one continuum section: the estimator, every detector of the preset and their
-event logic, behind one `update` per sample — what the node needs, in the contract's terms (times in ns)."""
+"""The DUT's sensing pipeline for a continuum robot: its estimator (contact.robots), every detector of the preset
+and their event logic, behind one `update` per sample — what the node needs, in the contract's terms (ns)."""
 from __future__ import annotations
 
 import math
 from dataclasses import replace
 
 from buscontract.events import ContactEvent as WireEvent
-from contact.detectors import build_detectors, tip_weight
-from contact.estimation import Estimator
+from contact.detectors import build_detectors
 from contact.events import EventLogic
-from contact.kinematics import jacobian, jacobian_transpose_times, tip_position
 from contact.presets import Preset, load_preset
+from contact.robots import find_continuum_robot
 
 NAN3 = (math.nan, math.nan, math.nan)
 
@@ -22,7 +21,7 @@ class DetectorBank:
     def __init__(self, preset: Preset):
         self.preset = preset
         self.model = preset.model
-        self.estimator = Estimator(preset)
+        self.estimator = find_continuum_robot(preset.robot).estimator(preset)
         self.detectors = build_detectors(preset)
         self.logic = {name: EventLogic.for_detector(detector, preset) for name, detector in self.detectors.items()}
         self.state = self.estimator.state
@@ -30,7 +29,6 @@ class DetectorBank:
                           for name, detector in self.detectors.items()]
         self._closed: list[WireEvent] = []
         self._onsets: list[tuple[str, float]] = []
-        self._weight = tip_weight(self.model)
 
     @classmethod
     def from_preset(cls, robot: str, name: str, thresholds: dict[str, float] | None = None) -> "DetectorBank":
@@ -48,10 +46,11 @@ class DetectorBank:
 
     # --- per sample ------------------------------------------------------------------------------------------
 
-    def update(self, t_ns: int, lengths, tensions) -> None:
-        """One sample (length changes dL [m] and tensions [N]; None where the frame was not usable)."""
+    def update(self, t_ns: int, lengths, efforts) -> None:
+        """One sample (length changes dL [m] and the tensions [N] or pressures [Pa]; None where the frame was not
+        usable)."""
         t = t_ns * 1e-9
-        state = self.estimator.update(t, lengths, tensions)
+        state = self.estimator.update(t, lengths, efforts)
         for name, detector, logic, directed in self._pipeline:
             value = detector.update(state)
             was_active = logic.active
@@ -86,15 +85,24 @@ class DetectorBank:
         return self.state.valid
 
     @property
-    def theta(self) -> tuple[float, float]:
-        return self.state.theta_f if self.state.valid else (math.nan, math.nan)
+    def bends(self) -> tuple[float, ...]:
+        """Every section's filtered bend (θx, θy), base to tip; NaN while the lengths are not valid."""
+        bends = tuple(self.state.bends)
+        return bends if self.state.valid else (math.nan,) * len(bends)
+
+    @property
+    def section_lengths(self) -> tuple[float, ...] | None:
+        """Every extensible section's filtered length (None for an inextensible robot)."""
+        lengths = self.state.section_lengths
+        return None if lengths is None else tuple(lengths)
 
     def tip_position(self) -> tuple[float, float, float]:
-        return tuple(tip_position(self.model.s, *self.theta))  # type: ignore[return-value]
+        return self.estimator.tip_position()
 
-    def gravity_moment(self, theta_x: float, theta_y: float) -> tuple[float, float]:
-        """J_θᵀ m g⃗ at θ [N m] (the DUT's own model)."""
-        return jacobian_transpose_times(jacobian(self.model.s, theta_x, theta_y), *self._weight)
+    def commanded(self, values) -> None:
+        """The commands the node sent after this sample (the LP's targets for the next)."""
+        self.estimator.commanded(values)
+
 
     def outputs(self) -> dict[str, float]:
         return {name: detector.value for name, detector in self.detectors.items()}

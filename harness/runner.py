@@ -162,6 +162,7 @@ class Run:
         self.plant = Plant(find_fmu(robot.fmu, plan.plant.fmi), instance_name=f"{robot.fmu}-plant")
         self.parameters = dict(plan.plant.params)
         self.plant.set_parameters(self.parameters)
+        self.plant.set_inputs(dict(plan.plant.inputs))
         self.mapping = robot.signal_mapping()
         parameters = {name: self.plant.get(name) for name in self._mode_parameters()}
         self.sensors = SensorChain(robot.sensor_spec(), _sensor_faults(plan), self.seed)

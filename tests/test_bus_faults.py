@@ -122,6 +122,24 @@ def test_frozen_repeats_the_first_payload_in_the_window():
     assert sequence(received[250]) == 250
 
 
+def test_frozen_keeps_one_payload_per_id_and_format():
+    """A node's frozen frames: an FD and a classic frame of one id keep a payload each (found by the compiled bus's
+    hypothesis test: a 12-byte FD payload frozen onto a classic frame had no length on the wire)."""
+    faults = build_bus_faults([{"kind": "frozen", "node": "plant", "start": 0.0}], IDS, NODES, 5)
+    network = LockstepNetwork(send_faults=faults.send, wire_faults=faults.wire, floods=faults.floods)
+    plant, dut = network.attach("plant"), network.attach("dut")
+    frames = [can.Message(arbitration_id=1, is_extended_id=False, is_fd=True, data=bytes(range(12))),
+              can.Message(arbitration_id=1, is_extended_id=False, data=b""),
+              can.Message(arbitration_id=1, is_extended_id=False, is_fd=True, data=bytes(12)),
+              can.Message(arbitration_id=1, is_extended_id=False, data=b"\x07")]
+    for n, message in enumerate(frames):
+        network.advance(n * MS)
+        plant.send(message)
+    network.advance(10 * MS)
+    received = [(m.is_fd, bytes(m.data)) for m in dut.drain()]
+    assert received == [(True, bytes(range(12))), (False, b""), (True, bytes(range(12))), (False, b"")]
+
+
 def test_silence_of_a_node():
     sent, received, faults = run([{"kind": "silence", "node": "plant", "start": 0.05, "end": 0.15}], frames=300)
     assert len(received) == 200 and faults.send[0].counts["silenced"] == 100

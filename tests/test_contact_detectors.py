@@ -52,7 +52,7 @@ def tensions_for(moment: np.ndarray) -> np.ndarray:
 def run_online(preset, times, dL, T, ids=None, thresholds=None):
     """Feeds every sample through Estimator + detectors (+ one EventLogic each); NaN rows of dL/T are dropouts."""
     estimator = Estimator(preset)
-    detectors = {i: DETECTORS[i](preset, (thresholds or {}).get(i)) for i in (ids or preset.thresholds)}
+    detectors = {i: DETECTORS["tendril"][i](preset, (thresholds or {}).get(i)) for i in (ids or preset.thresholds)}
     logic = {i: EventLogic.for_detector(d, preset) for i, d in detectors.items()}
     values = {i: np.empty(len(times)) for i in detectors}
     above = {i: np.zeros(len(times), dtype=bool) for i in detectors}
@@ -158,7 +158,7 @@ def test_bad_values_name_the_key(tmp_path, edit, key):
 
 def test_a_detector_without_a_threshold_in_its_preset_is_an_error():
     with pytest.raises(ValueError, match=r"presets\.paper1-tendril-static\.thresholds has no 'mo'"):
-        DETECTORS["mo"](PAPER)
+        DETECTORS["tendril"]["mo"](PAPER)
     assert set(build_detectors(PAPER)) == {"lw", "lvn", "lvn_raw", "dim"}
 
 

@@ -51,7 +51,7 @@ def test_nan_and_threshold_equality_never_open_an_event_and_nan_closes_one():
 
 def test_finish_closes_an_open_event_and_for_detector_uses_the_preset():
     preset = load_preset("tendril", "tuned-moving")
-    dim = DETECTORS["dim"](preset)
+    dim = DETECTORS["tendril"]["dim"](preset)
     logic = EventLogic.for_detector(dim, preset)
     assert (logic.threshold, logic.refractory, logic.impulse_duration) == (
         preset.threshold("dim"), preset.settings.event_refractory, preset.settings.dim_window * 1e-3)

@@ -79,6 +79,10 @@ CASES = [
     ("unknown FMU parameter", ("[operator]", "[plant]\nparams = { EJ = 0.1 }\n\n[operator]"), "plant.params.EJ"),
     ("setting an FMU input as a parameter", ("[operator]", "[plant]\nparams = { u_cmd_1 = 0.1 }\n\n[operator]"),
      "plant.params.u_cmd_1"),
+    ("a start input the DUT does not command", ("[operator]", "[plant]\ninputs = { pulse_1_peak = 1.0 }\n\n[operator]"),
+     "plant.inputs.pulse_1_peak"),
+    ("a start input that is no input", ("[operator]", "[plant]\ninputs = { EI = 0.1 }\n\n[operator]"),
+     "plant.inputs.EI"),
     ("goal without its parameters", ('theta = [0.0, 0.0]', ''), "operator"),
     ("unknown goal", ('goal = "hold"', 'goal = "dance"'), "operator.goal"),
     ("sensor fault on an unknown signal", ("[dut]", '[[fault]]\nsignal = "L_9"\nkind = "offset"\nvalue = 1.0\n'

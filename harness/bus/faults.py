@@ -205,15 +205,18 @@ class Corrupt(SenderFault):
 
 @register_bus_fault("frozen")
 class Frozen(SenderFault):
-    """From the window's start every matching frame carries the payload of the first one (frozen counter)."""
+    """From the window's start every matching frame carries the payload of the first one of its id and format
+    (frozen counter); a classic and an FD frame of one id keep a payload each, so no frame gets a length its format
+    cannot carry."""
 
     parameters: ClassVar[dict[str, float]] = {}
 
     def setup(self) -> None:
-        self._payloads: dict[int, bytes] = {}
+        self._payloads: dict[tuple[int, bool, bool], bytes] = {}
 
     def act(self, message, now_ns):
-        frozen = self._payloads.setdefault(message.arbitration_id, bytes(message.data))
+        key = (message.arbitration_id, message.is_extended_id, message.is_fd)
+        frozen = self._payloads.setdefault(key, bytes(message.data))
         self._count("frozen")
         return [(_copy_with_data(message, frozen), 0)]
 

@@ -194,7 +194,8 @@ def check_plan(plan: Plan, source: str, golden_must_exist: bool = True) -> tuple
                             plan.golden is not None, bool(plan.obstacle), bool(mapping.actuators))
     _check_expectations(plan, sources, fail)
     _check_golden(plan, source, variables, channels, robot, golden_must_exist, fail)
-    _check_plant(fmu, plan.plant.params, plan.plan.step, fail)
+    _check_start_inputs(plan, variables, mapping, fmu.stem, fail)
+    _check_plant(fmu, plan.plant.params, plan.plant.inputs, plan.plan.step, fail)
     _check_dut(plan, fail)
     return robot, interface
 
@@ -207,6 +208,15 @@ def _check_params(plan: Plan, variables: dict, fmu: str, fail) -> None:
         if spec.causality != "parameter":
             fail(f"plant.params.{name}", f"is an {spec.causality}, not a parameter (the rig drives inputs)")
         _within(spec, value, f"plant.params.{name}", fmu, fail)
+
+
+def _check_start_inputs(plan: Plan, variables: dict, mapping, fmu: str, fail) -> None:
+    commanded = {v for m in mapping.actuators for v in m.signals.values()}
+    for name, value in plan.plant.inputs.items():
+        if name not in commanded:
+            fail(f"plant.inputs.{name}", f"is not an input the DUT commands (the mapping's: "
+                                         f"{', '.join(sorted(commanded)) or 'none'})")
+        _within(variables[name], value, f"plant.inputs.{name}", fmu, fail)
 
 
 def _within(spec, value: float, key: str, fmu: str, fail) -> None:
@@ -234,15 +244,17 @@ def _check_input_ranges(plan: Plan, robot: Robot, variables: dict, fmu: str, fai
                             f"{key}.{'material' if named else field}", fmu, fail)
 
 
-def _check_plant(fmu: Path, params: dict[str, float], step: float, fail) -> None:
-    """The FMU judges its own parameters: instantiated, set, initialised and stepped once (then freed)."""
-    refusal = _plant_refusal(str(fmu), fmu.stat().st_mtime_ns, tuple(sorted(params.items())), step)
+def _check_plant(fmu: Path, params: dict[str, float], inputs: dict[str, float], step: float, fail) -> None:
+    """The FMU judges its own parameters (and start inputs): instantiated, set, initialised and stepped once."""
+    refusal = _plant_refusal(str(fmu), fmu.stat().st_mtime_ns, tuple(sorted(params.items())),
+                             tuple(sorted(inputs.items())), step)
     if refusal is not None:
-        fail("plant.params", refusal)
+        fail("plant.inputs" if inputs and not params else "plant.params", refusal)
 
 
 @functools.lru_cache(maxsize=256)
-def _plant_refusal(fmu: str, mtime_ns: int, params: tuple[tuple[str, float], ...], step: float) -> str | None:
+def _plant_refusal(fmu: str, mtime_ns: int, params: tuple[tuple[str, float], ...],
+                   inputs: tuple[tuple[str, float], ...], step: float) -> str | None:
     """Why the FMU refuses these parameters (in its own words, from its log), or None. Its first step, from its
     start values, is part of the check: parameters it takes but cannot integrate (its state is non-finite at once)
     are bad input too, not a run that ends in error."""
@@ -253,6 +265,7 @@ def _plant_refusal(fmu: str, mtime_ns: int, params: tuple[tuple[str, float], ...
     stage = "refuses them"
     try:
         plant.set_parameters(dict(params))
+        plant.set_inputs(dict(inputs))
         plant.initialize(0.0)
         stage = "fails its first step with them"
         plant.do_step(0.0, step)

@@ -50,6 +50,9 @@ class PlanSection(Strict):
 
 class PlantSection(Strict):
     params: dict[str, float] = Field(default_factory=dict, description="FMU parameters by name")
+    inputs: dict[str, float] = Field(default_factory=dict, description="start values of the inputs the DUT commands "
+                                     "(the mapping's actuator inputs), set before initialisation: where the plant "
+                                     "starts; the DUT's commands take over at the first step")
     fmi: Literal[2, 3] = Field(3, description="FMI version of the plant FMU")
 
 
