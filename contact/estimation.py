@@ -83,6 +83,23 @@ class LowPassTrack:
         return x
 
 
+class SampleClock:
+    """Sample numbers from sample times: n = round((t − t0)/T_s) from the first finite t; −1 for a non-finite t."""
+
+    __slots__ = ("sample_time", "_t0")
+
+    def __init__(self, sample_time: float):
+        self.sample_time = sample_time
+        self._t0: float | None = None
+
+    def __call__(self, t: float) -> int:
+        if not math.isfinite(t):
+            return -1
+        if self._t0 is None:
+            self._t0 = t
+        return round((t - self._t0) / self.sample_time)
+
+
 class SampleState:
     """What the detectors see of one sample (SI units; `theta_f`, `dtheta_f`, `jacobian` are the filtered ones)."""
 
@@ -142,7 +159,7 @@ class Estimator:
         self.lengths = LowPassTrack(5, a, stages, bridge)    # θx, θy, dL_1, dL_2, dL_3
         self.tensions = LowPassTrack(2, a, stages, bridge)   # R Uᵀ T
         self.state = SampleState()
-        self._t0: float | None = None
+        self._clock = SampleClock(self.sample_time)
         self._last_n = -1
 
     def update(self, t: float, lengths: Sequence[float] | None, tensions: Sequence[float] | None) -> SampleState:
@@ -159,11 +176,7 @@ class Estimator:
         return state
 
     def _index(self, t: float) -> int:
-        if not math.isfinite(t):
-            return -1
-        if self._t0 is None:
-            self._t0 = t
-        return round((t - self._t0) / self.sample_time)
+        return self._clock(t)
 
     def tip_position(self) -> tuple[float, float, float]:
         """The tip at the filtered bend (NaN while the lengths are not valid)."""

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 from contact.chain import ChainKinematics
 from contact.detectors import NAN, NAN3, Detector, register_detector
-from contact.estimation import LowPassTrack
+from contact.estimation import LowPassTrack, SampleClock
 from contact.kinematics import COS_ALPHA, SIN_ALPHA, section_from_lengths
 from contact.presets import OctArmModel, Preset
 
@@ -199,7 +199,7 @@ class MuscleEstimator:
         self.lengths = LowPassTrack(self.dof + MUSCLES, a, stages, bridge)   # q, then the distal dL
         self.pressures = LowPassTrack(MUSCLES * model.sections, a, stages, bridge)
         self.state = MuscleSampleState(model.sections)
-        self._t0: float | None = None
+        self._clock = SampleClock(self.sample_time)
         self._last_n = -1
         self._previous: tuple[int, ChainKinematics] | None = None
 
@@ -216,11 +216,7 @@ class MuscleEstimator:
         return state
 
     def _index(self, t: float) -> int:
-        if not math.isfinite(t):
-            return -1
-        if self._t0 is None:
-            self._t0 = t
-        return round((t - self._t0) / self.sample_time)
+        return self._clock(t)
 
     def tip_position(self) -> tuple[float, float, float]:
         """The distal tip at the filtered q (NaN while the lengths are not valid)."""

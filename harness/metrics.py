@@ -14,6 +14,7 @@ DETECTOR_METRICS = {
     "recall": "1", "false_alarms": "1", "false_alarm_rate": "1/s", "latency_median": "s", "latency_p95": "s",
     "detections": "1",
 }
+SEPARATION_METRICS = {"separation": "1"}                  # for detectors whose output the diag channel carries
 FORCE_METRICS = {"force_error": "N"}              # for detectors whose events carry a force estimate
 DIRECTION_METRICS = {"direction_error": "rad"}    # for detectors whose events carry a direction
 _DETECTOR_METRIC = re.compile(r"^(?P<detector>[a-z_0-9]+)\.(?P<quantity>[a-z_0-9]+)$")
@@ -30,6 +31,7 @@ class MetricSources:
     has_golden: bool
     has_obstacles: bool
     has_actuators: bool
+    diag_detectors: tuple[str, ...] = ()  # detectors whose per-sample output the contract's diag channel carries
 
 
 Producer = Callable[[MetricSources], dict[str, str]]
@@ -54,6 +56,12 @@ def _scoring(sources: MetricSources) -> dict[str, str]:
         if detector in sources.traits.direction:
             out.update({f"{detector}.{q}": unit for q, unit in DIRECTION_METRICS.items()})
     return out
+
+
+@producer("separation")
+def _separations(sources: MetricSources) -> dict[str, str]:
+    return {f"{d}.{q}": unit for d in sources.diag_detectors for q, unit in SEPARATION_METRICS.items()} \
+        if sources.has_dut else {}
 
 
 @producer("truth")
@@ -107,7 +115,7 @@ def metric_unit(name: str) -> str | None:
             return unit
     match = _DETECTOR_METRIC.match(name)
     if match:
-        return {**DETECTOR_METRICS, **FORCE_METRICS, **DIRECTION_METRICS}.get(match["quantity"])
+        return {**DETECTOR_METRICS, **FORCE_METRICS, **DIRECTION_METRICS, **SEPARATION_METRICS}.get(match["quantity"])
     return None
 
 

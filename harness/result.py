@@ -16,6 +16,7 @@ from buscontract.contract import dbc_path, diag_signals
 from buscontract.events import detector_ids, detector_traits
 from harness import golden
 from harness.environment import obstacle_models
+from harness.separation import detector_separations
 from harness.measurements import Measurement, judge
 from harness.metrics import metric_unit
 from harness.plan.loaded import LoadedPlan
@@ -114,6 +115,8 @@ def compute_metrics(loaded: LoadedPlan, record) -> tuple[dict[str, float], list[
                                 record.step_count * plan.plan.step, plan.plan.window,
                                 detector_traits(loaded.robot.contract))
     metrics["truth.episodes"] = float(len(episodes))
+    if record.traces and loaded.plan.dut.node != "none":
+        metrics.update(detector_separations(record.traces, episodes, plan.plan.window, diag_signals(loaded.robot.contract)))
     metrics.update(record.bus)
     metrics.update(record.safety)
     map_error = _map_error(plan, record.map_entries)

@@ -15,7 +15,7 @@ from pydantic import ValidationError
 
 from harness.obstacles import OBSTACLE_KINDS
 
-from buscontract.contract import ContractError, load_database
+from buscontract.contract import ContractError, diag_signals, load_database
 from buscontract.events import detector_ids, detector_traits
 from buscontract.goals import GoalError, goal_messages
 from harness import rigbus
@@ -191,7 +191,8 @@ def check_plan(plan: Plan, source: str, golden_must_exist: bool = True) -> tuple
     _check_faults(plan, robot, channels, {m.name for m in database.messages}, fail)
     sources = MetricSources(tuple(detector_ids(robot.contract)), detector_traits(robot.contract),
                             frozenset(m.name for m in database.messages), plan.dut.node != "none",
-                            plan.golden is not None, bool(plan.obstacle), bool(mapping.actuators))
+                            plan.golden is not None, bool(plan.obstacle), bool(mapping.actuators),
+                            tuple(diag_signals(robot.contract)))
     _check_expectations(plan, sources, fail)
     _check_golden(plan, source, variables, channels, robot, golden_must_exist, fail)
     _check_start_inputs(plan, variables, mapping, fmu.stem, fail)
