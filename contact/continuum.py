@@ -61,7 +61,10 @@ class ContinuumNode:
         self.thresholds = self.bank.thresholds()
         self.actuation = config["actuation"]
         self.drive = robot.actuation(self.bank.preset, config)
-        self.tracker = GoalTracker(self.bank.model.sections)
+        sections = self.bank.model.sections
+        # an extensible robot starts at the lengths of its nominal pressure (None for the inextensible Tendril)
+        start = self.drive.nominal_lengths((0.0,) * (2 * sections))
+        self.tracker = GoalTracker(sections, None if start is None else tuple(start))
         self.map = ObstacleMap()
         self._wire()
         self.sync: Any = None
@@ -87,6 +90,7 @@ class ContinuumNode:
         self.goal_names = goals
         self.goal_ids = {codecs[message].frame_id: goal for goal, message in goals.items()}
         self.trajectory_checker = E2EChecker(codecs[goals["trajectory"]]) if "trajectory" in goals else None
+        self._length_not_available = _length_not_available(codecs[goals["hold"]])
         self.estop_checker = E2EChecker(codecs[goals["estop"]])
         self.command = E2ESender(codecs[robot.commands[self.actuation]])
         layouts = [self.command.codec.layouts[self.command.codec.index(n)] for n in self.command.data_signals]
@@ -160,11 +164,13 @@ class ContinuumNode:
             self.tracker.enabled = bool(values[0])
 
     def _goal_lengths(self, bends, lengths) -> tuple[float, ...] | None:
-        """The goal's section lengths (extensible sections; 0 = the actuation's nominal one at these bends)."""
+        """The goal's section lengths (extensible sections): 0, or a not-available value, is the actuation's nominal
+        length at these bends."""
         if not lengths:
             return None
-        nominal = self.drive.nominal_lengths(bends) if any(value <= 0.0 for value in lengths) else None
-        return tuple(value if value > 0.0 else nominal[j] for j, value in enumerate(lengths))
+        given = [value if 0.0 < value < self._length_not_available else 0.0 for value in lengths]
+        nominal = self.drive.nominal_lengths(bends) if 0.0 in given else None
+        return tuple(value if value > 0.0 else nominal[j] for j, value in enumerate(given))
 
     def _now_s(self) -> float:
         return self.sync.time_ns / 1e9 if self.sync is not None else 0.0
@@ -276,6 +282,14 @@ class ContinuumNode:
 
     def _send(self, frame_id: int, data: bytes, flags: int = 0) -> None:
         self._send_frame(frame_id, data, flags)    # 11-bit ids; classic unless the DBC makes the message FD
+
+
+def _length_not_available(codec) -> float:
+    """The physical value a goal's length signal carries when it is not available (inf: no length signals)."""
+    layouts = [layout for name, layout in zip(codec.signal_names, codec.layouts) if "Length" in name]
+    if not layouts or layouts[0].not_available is None:
+        return math.inf
+    return layouts[0].physical(layouts[0].not_available) - 0.5 * abs(layouts[0].scale)
 
 
 def _e2e_signals(checker: E2EChecker) -> list[int]:

@@ -97,6 +97,7 @@ class Goal:
     period: float = 1.0
     clockwise: bool = False
     lengths: tuple[float, ...] | None = None   # extensible sections' lengths (None: the actuation's choice)
+    start_lengths: tuple[float, ...] | None = None
 
 
 RAMP_PERIODS = 0.5     # circumnutation grows its bend over this many periods (no step at the start)
@@ -106,33 +107,32 @@ class GoalTracker:
     """θ_d(t) from the current goal for `sections` sections; tap mode overlays back-off-and-return cycles of the
     distal section after each contact. `lengths` are the current goal's section lengths."""
 
-    def __init__(self, sections: int = 1) -> None:
+    def __init__(self, sections: int = 1, lengths: tuple[float, ...] | None = None) -> None:
         rest = (0.0,) * (2 * sections)
-        self.goal = Goal(theta=rest, start_theta=rest)
+        self.goal = Goal(theta=rest, start_theta=rest, lengths=lengths)
         self.tap: TapState | None = None
         self.enabled = True
         self.setpoint: Bends = rest
+        self.lengths: tuple[float, ...] | None = lengths   # the section lengths of the setpoint
         self.paused = 0.0            # time the base motion stood still while tapping [s]
         self._last_update: float | None = None
 
-    @property
-    def lengths(self) -> tuple[float, ...] | None:
-        return self.goal.lengths
-
     def hold(self, theta: Bends, now: float, lengths: tuple[float, ...] | None = None) -> None:
-        self.goal = Goal("hold", tuple(theta), self.setpoint, now, lengths=lengths)
+        self.goal = Goal("hold", tuple(theta), self.setpoint, now, lengths=lengths or self.lengths)
 
     def move_to(self, theta: Bends, duration: float, now: float, lengths: tuple[float, ...] | None = None) -> None:
-        self.goal = Goal("move_to", tuple(theta), self.setpoint, now, duration, lengths=lengths)
+        """Bends and lengths move together, by the same smoothstep."""
+        self.goal = Goal("move_to", tuple(theta), self.setpoint, now, duration, lengths=lengths or self.lengths,
+                         start_lengths=self.lengths)
 
     def circumnutate(self, bend: float, period: float, clockwise: bool, now: float) -> None:
         """The distal section circles; the sections below hold where the setpoint has them."""
         self.paused = 0.0
         self.goal = Goal("circumnutation", self.setpoint, self.setpoint, now, bend=bend, period=period,
-                         clockwise=clockwise, lengths=self.goal.lengths)
+                         clockwise=clockwise, lengths=self.lengths)
 
     def trajectory_point(self, theta: Bends, now: float) -> None:
-        self.goal = Goal("trajectory", tuple(theta), tuple(theta), now, lengths=self.goal.lengths)
+        self.goal = Goal("trajectory", tuple(theta), tuple(theta), now, lengths=self.lengths)
 
     def start_tapping(self, depth: float, period: float, count: int) -> None:
         self.tap = TapState(depth, period, count or None)
@@ -156,7 +156,16 @@ class GoalTracker:
         self._last_update = now
         base = self._base(now)
         self.setpoint = self._tapping(base, now) if self.tap is not None else base
+        self.lengths = self._lengths(now)
         return self.setpoint
+
+    def _lengths(self, now: float) -> tuple[float, ...] | None:
+        goal = self.goal
+        if goal.kind == "move_to" and goal.duration > 0 and goal.lengths and goal.start_lengths:
+            a = min(1.0, (now - goal.start_time) / goal.duration)
+            a = a * a * (3.0 - 2.0 * a)
+            return tuple(start + a * (end - start) for start, end in zip(goal.start_lengths, goal.lengths))
+        return goal.lengths
 
     def _base(self, now: float) -> Bends:
         goal = self.goal

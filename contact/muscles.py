@@ -110,23 +110,28 @@ class MuscleStatics:
             q.extend((s, bends[2 * j], bends[2 * j + 1]))
         return q
 
-    def nominal_lengths(self, bends: Sequence[float], iterations: int = 12) -> list[float]:
-        """The section lengths at which every section's mean pressure is p_nominal at these bends (secant steps
-        on all sections at once, from the straight section's axial balance)."""
+    def nominal_lengths(self, bends: Sequence[float], iterations: int = 20) -> list[float]:
+        """The section lengths at which every section's mean pressure is p_nominal at these bends: secant steps on
+        all sections at once from the straight section's axial balance; a section stops once its step is below
+        1e-9 m (or its mean no longer changes with its length)."""
         model = self.model
         target = model.p_nominal
         lengths = [self._axial_root(target) for _ in model.mass]
         means = self._means(bends, lengths)
-        step = [1e-3] * len(lengths)
+        steps = [1e-3] * len(lengths)
         for _ in range(iterations):
-            trial = [s + d for s, d in zip(lengths, step)]
-            trial_means = self._means(bends, trial)
-            for j in range(len(lengths)):
-                slope = (trial_means[j] - means[j]) / step[j]
-                step[j] = (target - trial_means[j]) / slope if slope != 0.0 else 0.0
-            lengths, means = trial, trial_means
-            if max(abs(d) for d in step) < 1e-9:
+            if all(step == 0.0 for step in steps):
                 break
+            trial = [s + d for s, d in zip(lengths, steps)]
+            trial_means = self._means(bends, trial)
+            for j, step in enumerate(steps):
+                change = trial_means[j] - means[j]
+                if step == 0.0 or change == 0.0:
+                    steps[j] = 0.0
+                    continue
+                following = (target - trial_means[j]) * step / change
+                steps[j] = following if abs(following) >= 1e-9 else 0.0
+            lengths, means = trial, trial_means
         return lengths
 
     def _means(self, bends: Sequence[float], lengths: Sequence[float]) -> list[float]:

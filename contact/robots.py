@@ -44,11 +44,14 @@ class PressureActuation:
 
     def __init__(self, preset: Preset, config: Mapping[str, Any]):
         self.statics = MuscleStatics(preset.model)
+        self.p_max = preset.model.p_max
 
     def command(self, bends: Sequence[float], lengths: Sequence[float] | None) -> Sequence[float]:
+        """The pressures of the pose, held inside [0, p_max] (the supply: a pose needing more is out of reach)."""
         if lengths is None:
             lengths = self.statics.nominal_lengths(bends)
-        return self.statics.pressures(self.statics.pose(bends, lengths))
+        pressures = self.statics.pressures(self.statics.pose(bends, lengths))
+        return [min(max(p, 0.0), self.p_max) for p in pressures]
 
     def nominal_lengths(self, bends: Sequence[float]) -> list[float]:
         return self.statics.nominal_lengths(bends)

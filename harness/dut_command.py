@@ -46,6 +46,7 @@ def dut_command(loaded, spec: str) -> str | None:
     words = [_python(), "-m", module, "--bus", dut_bus(spec)]
     if loaded.plan.dut.preset:
         words += ["--preset", loaded.plan.dut.preset]
-    if loaded.plan.dut.config:
-        words += ["--config", json.dumps(dict(loaded.plan.dut.config), separators=(",", ":"))]
+    config = loaded.robot.node_config(loaded.plan.dut.node, loaded.plan.dut.config)
+    if config:
+        words += ["--config", json.dumps(config, separators=(",", ":"))]
     return shlex.join(words)

@@ -5,15 +5,17 @@ from __future__ import annotations
 
 import os
 import re
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from harness.fixture_files import read_toml
 from harness.plant import PROJECT_ROOT
 
 ROBOT_DIR = PROJECT_ROOT / "fixtures" / "robots"
 _NAME = re.compile(r"[a-z][a-z0-9_]*")
-_KEYS = {"name", "fmu", "contract", "mapping", "sensors", "sites", "impact_site", "dut", "bus"}
+_KEYS = {"name", "fmu", "contract", "mapping", "sensors", "sites", "impact_site", "dut", "dut_config", "bus"}
 _BUS_KEYS = {"bitrate", "data_bitrate"}
 PACKAGED = "buscontract:"
 
@@ -46,6 +48,12 @@ class Robot:
     dut: str | None                        # the robot's production DUT node, "module:Class"
     bus: BusSettings
     impact_site: str = ""                  # where a plan's pulse acts when it names no site ("": the first)
+    dut_config: Mapping[str, Any] = field(default_factory=dict)   # the production node's config for this robot
+
+    def node_config(self, node: str, config: Mapping[str, Any]) -> dict[str, Any]:
+        """The config a plan's DUT node is built with: this robot's `dut_config` under the plan's own keys when the
+        node is the robot's production node (or external: the same node in its own process), else the plan's."""
+        return {**self.dut_config, **config} if node in (self.dut, "external") else dict(config)
 
     def site_index(self, name: str) -> int:
         """1-based index of a contact site (docs/fmu-interface.md)."""
@@ -115,9 +123,12 @@ def load_robot(path: str | Path) -> Robot:
     impact_site = data.get("impact_site", "")
     if not isinstance(impact_site, str) or (impact_site and impact_site not in sites):
         fail("impact_site", f"{impact_site!r} is not one of the sites ({', '.join(sites)})")
+    dut_config = data.get("dut_config", {})
+    if not isinstance(dut_config, dict):
+        fail("dut_config", "a table of the production node's config keys")
     return Robot(data["name"], path, str(data["fmu"]), _contract(data["contract"], path, fail),
                  _file(data["mapping"], path, "mapping", fail), _file(data["sensors"], path, "sensors", fail),
-                 tuple(sites), data.get("dut"), _bus(data.get("bus", {}), fail), impact_site)
+                 tuple(sites), data.get("dut"), _bus(data.get("bus", {}), fail), impact_site, dut_config)
 
 
 def _file(value: object, source: Path, key: str, fail) -> Path:

@@ -234,7 +234,8 @@ class Run:
             return None
         cls = load_dut_class(self.dut_mode)
         try:
-            return cls(self.rig.dut_bus, self.rig.dut_diag, self.plan.dut.preset, dict(self.plan.dut.config))
+            return cls(self.rig.dut_bus, self.rig.dut_diag, self.plan.dut.preset,
+                       self.robot.node_config(self.dut_mode, self.plan.dut.config))
         except (ValueError, KeyError, TypeError) as error:
             raise DutLoadError(f"{self.loaded.path}: dut.config: {self.dut_mode} refused it: {error}") from None
 

@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from contact.muscles import MuscleStatics, generalized_muscle_force, muscle_lengths
+from contact.chain import ChainKinematics
+from contact.muscles import MuscleStatics, generalized_muscle_force, gravity_force, muscle_lengths
 from contact.presets import load_preset
 from contact.sensing import DetectorBank
 from harness.plant import Plant, find_fmu
@@ -37,9 +38,11 @@ def test_inverse_statics_holds_the_plant_where_it_aims(built_fmus, bends, length
     assert all(0.0 < p < MODEL.p_max for p in pressures)
     reached = _plant_equilibrium(pressures)
     assert reached == pytest.approx(statics.pose(bends, lengths), abs=1e-7)
-    # the statics balance: muscles and gravity cancel at the pose (independently of the plant)
-    assert max(abs(x) for x in generalized_muscle_force(MODEL, statics.pose(bends, lengths), [0.0] * 9, pressures)
-               ) > 1.0
+    # the DUT's own balance: its muscles and gravity cancel at the pose
+    pose = statics.pose(bends, lengths)
+    muscles = generalized_muscle_force(MODEL, pose, [0.0] * 9, pressures)
+    gravity = gravity_force(MODEL, ChainKinematics(pose))
+    assert max(abs(m + g) for m, g in zip(muscles, gravity)) < 1e-9 < max(abs(m) for m in muscles)
 
 
 def test_nominal_lengths_give_the_nominal_mean_pressure(built_fmus):
@@ -99,5 +102,31 @@ def test_lost_pressures_compare_the_pressures_with_the_last_commands():
     bank.commanded([3e5] * 6 + [3e5 + 3000.0, 3e5 - 4000.0, 3e5])   # the distal section's commands change
     bank.update(80 * 1_000_000, lengths, quiet)
     assert bank.detectors["lp"].value == pytest.approx(5000.0, rel=1e-9)
-    assert muscle_lengths(MODEL, [0.3, 0.1, 0.0] * 3)[0] == pytest.approx(0.3 - 0.033 * 0.1)
-    assert math.isnan(DetectorBank.from_preset("octarm", "tuned-static").detectors["lp"].value)
+
+
+def test_lost_pressures_need_a_command_to_compare_with():
+    bank = DetectorBank.from_preset("octarm", "tuned-static")
+    for n in range(80):
+        bank.update(n * 1_000_000, [0.07] * 9, [3e5] * 9)
+    assert math.isnan(bank.detectors["lp"].value)
+
+
+def test_muscle_lengths_follow_the_bend_away_from_each_muscle():
+    lengths = muscle_lengths(MODEL, [0.3, 0.1, 0.0, 0.32, 0.0, 0.2, 0.34, -0.1, -0.1])
+    assert lengths[:3] == pytest.approx([0.3 - 0.033 * 0.1, 0.3 + 0.033 * 0.05, 0.3 + 0.033 * 0.05])
+    assert lengths[3:6] == pytest.approx([0.32, 0.32 - 0.033 * 0.2 * math.sqrt(3) / 2,
+                                          0.32 + 0.033 * 0.2 * math.sqrt(3) / 2])
+
+
+def test_nominal_lengths_converge_for_any_bend():
+    """Secant steps from the axial balance, a section stopping when its step vanishes (a converged section once
+    divided by a zero change)."""
+    import random
+
+    statics, rng = MuscleStatics(MODEL), random.Random(3)
+    for _ in range(150):
+        bends = [rng.uniform(-1.2, 1.2) for _ in range(6)]
+        lengths = statics.nominal_lengths(bends)
+        pressures = statics.pressures(statics.pose(bends, lengths))
+        means = [sum(pressures[3 * j: 3 * j + 3]) / 3 for j in range(3)]
+        assert means == pytest.approx([MODEL.p_nominal] * 3, rel=1e-6), bends

@@ -43,3 +43,26 @@ def test_bad_octarm_sensor_frames_are_counted_and_never_become_events(tmp_path, 
     assert record.detections == [] and run.dut.events_sent == 0
     columns = run.traces.columns()
     assert np.nanmax(columns["diag.Mo"]) < 0.5 and np.isfinite(columns["diag.Lp"]).any()
+
+
+def test_an_octarm_plan_needs_no_robot_key_for_its_production_node(tmp_path, built_fmus):
+    """The robot description's dut_config names the robot to its production node."""
+    data = {**HOLD, "plan": {**HOLD["plan"], "duration": 0.5},
+            "dut": {"node": "contact.continuum:ContinuumNode", "preset": "tuned-static"}}
+    run = Run(load_plan_data(data, "inline.toml"), RunOptions(out_dir=str(tmp_path)))
+    record = run.execute()
+    assert run.dut.robot == "octarm" and record.safety["safety.command_timeouts"] == 0
+    assert run.dut.frames[("MuscleLengths", "wrong_length")] == 0
+
+
+def test_move_to_moves_the_lengths_with_the_bends():
+    from contact.controller import GoalTracker
+
+    tracker = GoalTracker(3, (0.37, 0.37, 0.37))
+    tracker.update(0.0)
+    tracker.move_to((0.1,) * 6, 2.0, 0.0, (0.35, 0.36, 0.39))
+    halfway = tracker.update(1.0)
+    assert halfway == pytest.approx((0.05,) * 6)
+    assert tracker.lengths == pytest.approx((0.36, 0.365, 0.38))
+    tracker.update(2.5)
+    assert tracker.lengths == pytest.approx((0.35, 0.36, 0.39))

@@ -197,7 +197,7 @@ def check_plan(plan: Plan, source: str, golden_must_exist: bool = True) -> tuple
     _check_golden(plan, source, variables, channels, robot, golden_must_exist, fail)
     _check_start_inputs(plan, variables, mapping, fmu.stem, fail)
     _check_plant(fmu, plan.plant.params, plan.plant.inputs, plan.plan.step, fail)
-    _check_dut(plan, fail)
+    _check_dut(plan, robot, fail)
     return robot, interface
 
 
@@ -418,15 +418,15 @@ def _check_golden(plan: Plan, source: str, variables: dict, channels, robot: Rob
         fail("golden.trace", f"no golden file {str(path)!r} (write it with `harness golden update PLAN`)")
 
 
-def _check_dut(plan: Plan, fail) -> None:
+def _check_dut(plan: Plan, robot: Robot, fail) -> None:
     """The DUT node must import (the one place the rig imports production code: by the path the plan names), be a
-    node class, and take the plan's preset and config when it is built."""
+    node class, and take the plan's preset and config (over the robot's `dut_config`) when it is built."""
     if plan.dut.node in ("none", "external"):
         return
     from harness.dut_loader import DutLoadError, check_node
 
     try:
-        check_node(plan.dut.node, plan.dut.preset, plan.dut.config)
+        check_node(plan.dut.node, plan.dut.preset, robot.node_config(plan.dut.node, plan.dut.config))
     except DutLoadError as error:
         key, _, reason = str(error).partition(": ")
         fail(key, reason)
