@@ -146,7 +146,27 @@ class SampleState:
         return jacobian_times(self.jacobian, change[0], change[1])
 
 
-class Estimator:
+class SampledEstimator:
+    """The sample loop every estimator shares: a sample's number from its time, a sample at or before an earlier one
+    ignored (marked invalid), then the lengths and the efforts (tensions or pressures) each into their own track.
+    A subclass sets `state`, `sample_time` and `_clock` and writes `_update_lengths` and `_update_efforts`."""
+
+    _last_n = -1
+
+    def update(self, t: float, lengths: Sequence[float] | None, efforts: Sequence[float] | None):
+        """One sample at time t [s]: the length changes [m] and the efforts, None (or NaN) when missing."""
+        n = self._clock(t)
+        state = self.state
+        state.t, state.n = t, n
+        fresh = n > self._last_n
+        if fresh:
+            self._last_n = n
+        self._update_lengths(state, n, lengths if fresh else None)
+        self._update_efforts(state, n, efforts if fresh else None)
+        return state
+
+
+class Estimator(SampledEstimator):
     """Turns each sample (time, dL_1..3, T_1..3) into a SampleState; one instance per section."""
 
     def __init__(self, preset: Preset):
@@ -160,23 +180,7 @@ class Estimator:
         self.tensions = LowPassTrack(2, a, stages, bridge)   # R Uᵀ T
         self.state = SampleState()
         self._clock = SampleClock(self.sample_time)
-        self._last_n = -1
 
-    def update(self, t: float, lengths: Sequence[float] | None, tensions: Sequence[float] | None) -> SampleState:
-        """One sample at time t [s]: lengths dL_i [m] and tensions T_i [N], None (or NaN) when missing.
-        A sample at or before an earlier one is ignored (marked invalid)."""
-        n = self._index(t)
-        state = self.state
-        state.t, state.n = t, n
-        fresh = n > self._last_n
-        if fresh:
-            self._last_n = n
-        self._update_lengths(state, n, lengths if fresh else None)
-        self._update_tensions(state, n, tensions if fresh else None)
-        return state
-
-    def _index(self, t: float) -> int:
-        return self._clock(t)
 
     def tip_position(self) -> tuple[float, float, float]:
         """The tip at the filtered bend (NaN while the lengths are not valid)."""
@@ -209,7 +213,7 @@ class Estimator:
         state.length_rate = ((raw[2] - pr[2]) / Ts, (raw[3] - pr[3]) / Ts, (raw[4] - pr[4]) / Ts)
         state.length_rate_f = ((f[2] - pf[2]) / Ts, (f[3] - pf[3]) / Ts, (f[4] - pf[4]) / Ts)
 
-    def _update_tensions(self, state: SampleState, n: int, tensions: Sequence[float] | None) -> None:
+    def _update_efforts(self, state: SampleState, n: int, tensions: Sequence[float] | None) -> None:
         track = self.tensions
         values = None
         if tensions is not None:

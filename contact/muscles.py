@@ -9,7 +9,7 @@ from collections.abc import Sequence
 
 from contact.chain import ChainKinematics
 from contact.detectors import NAN, NAN3, Detector, register_detector
-from contact.estimation import LowPassTrack, SampleClock
+from contact.estimation import LowPassTrack, SampleClock, SampledEstimator
 from contact.kinematics import COS_ALPHA, SIN_ALPHA, section_from_lengths
 from contact.presets import OctArmModel, Preset
 
@@ -189,7 +189,7 @@ class MuscleSampleState:
                      for row in rows)  # type: ignore[return-value]
 
 
-class MuscleEstimator:
+class MuscleEstimator(SampledEstimator):
     """Turns each sample (time, dL_1..9, p_1..9) into a MuscleSampleState: q_j from each section's three lengths
     (s = mean L, θ from the differences, MODELS.md §3), the cascaded low-pass and backward-difference rates of
     contact.estimation, the chain at the filtered q."""
@@ -205,23 +205,7 @@ class MuscleEstimator:
         self.pressures = LowPassTrack(MUSCLES * model.sections, a, stages, bridge)
         self.state = MuscleSampleState(model.sections)
         self._clock = SampleClock(self.sample_time)
-        self._last_n = -1
         self._previous: tuple[int, ChainKinematics] | None = None
-
-    def update(self, t: float, lengths: Sequence[float] | None, pressures: Sequence[float] | None
-               ) -> MuscleSampleState:
-        n = self._index(t)
-        state = self.state
-        state.t, state.n = t, n
-        fresh = n > self._last_n
-        if fresh:
-            self._last_n = n
-        self._update_lengths(state, n, lengths if fresh else None)
-        self._update_pressures(state, n, pressures if fresh else None)
-        return state
-
-    def _index(self, t: float) -> int:
-        return self._clock(t)
 
     def tip_position(self) -> tuple[float, float, float]:
         """The distal tip at the filtered q (NaN while the lengths are not valid)."""
@@ -266,7 +250,7 @@ class MuscleEstimator:
         state.chain = chain
         self._previous = (n, chain)
 
-    def _update_pressures(self, state: MuscleSampleState, n: int, pressures: Sequence[float] | None) -> None:
+    def _update_efforts(self, state: MuscleSampleState, n: int, pressures: Sequence[float] | None) -> None:
         track = self.pressures
         values = None
         if pressures is not None and math.isfinite(sum(pressures)):
