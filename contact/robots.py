@@ -45,13 +45,18 @@ class PressureActuation:
     def __init__(self, preset: Preset, config: Mapping[str, Any]):
         self.statics = MuscleStatics(preset.model)
         self.p_max = preset.model.p_max
+        self._last: tuple[tuple, list[float]] | None = None   # a held setpoint's pressures, solved once
 
     def command(self, bends: Sequence[float], lengths: Sequence[float] | None) -> Sequence[float]:
         """The pressures of the pose, held inside [0, p_max] (the supply: a pose needing more is out of reach)."""
+        key = (tuple(bends), None if lengths is None else tuple(lengths))
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
         if lengths is None:
             lengths = self.statics.nominal_lengths(bends)
-        pressures = self.statics.pressures(self.statics.pose(bends, lengths))
-        return [min(max(p, 0.0), self.p_max) for p in pressures]
+        pressures = [min(max(p, 0.0), self.p_max) for p in self.statics.pressures(self.statics.pose(bends, lengths))]
+        self._last = (key, pressures)
+        return pressures
 
     def nominal_lengths(self, bends: Sequence[float]) -> list[float]:
         return self.statics.nominal_lengths(bends)
