@@ -104,6 +104,30 @@ class ObserverTerms:
                 sy - model.B * dqy + m * (vx * bx + vy * by + vz * bz))
 
 
+class ResidualFilter:
+    """Two cascaded first-order stages on an observer's residual vector (`mo_filter_corner`; identity without it).
+
+    In the observer's linear range this equals running its inputs through a slower filter: it trades a few tens of
+    ms of latency for the quantisation noise the backward-difference rates carry into p = M q̇ (findings, "The
+    momentum observer's own filter"). The state starts at zero, as the residual does."""
+
+    __slots__ = ("a", "b", "_stages")
+
+    def __init__(self, width: int, coefficient: float | None):
+        self.a = coefficient
+        self.b = None if coefficient is None else 1.0 - coefficient
+        self._stages = [[0.0] * width, [0.0] * width]
+
+    def __call__(self, residual: list[float] | tuple[float, ...]) -> list[float] | tuple[float, ...]:
+        if self.a is None:
+            return residual
+        a, b = self.a, self.b
+        x = residual
+        for k, y in enumerate(self._stages):
+            x = self._stages[k] = [a * yi + b * xi for yi, xi in zip(y, x)]
+        return x
+
+
 # --- the detectors ---------------------------------------------------------------------------------------------------
 @register_detector("lw")
 class LostWrench(Detector):
@@ -194,7 +218,8 @@ class MomentumObserver(Detector):
     observer's output passed through the same low-pass: a step τ_ext = A crosses ε after −ln(1 − ε/A)/K_O
     unfiltered, and with the 2 × 30 Hz filter 8.2 / 10.5 / 11.3 ms later at ε/A = 0.2 / 0.5 / 0.8 (K_O = 50 1/s;
     the filter's mean delay is 9.6 ms). After any invalid sample it re-anchors: r keeps its last value and the
-    integration resumes from the current momentum. `.residual` is the vector r."""
+    integration resumes from the current momentum. `.residual` is the vector r; the output is ‖r‖ after the
+    preset's residual filter (`mo_filter_corner`, none by default)."""
 
     unit = "N.m"
 
@@ -204,6 +229,7 @@ class MomentumObserver(Detector):
         self.gain = preset.settings.mo_gain
         self.sample_time = preset.settings.sample_time
         self._decay = 1.0 - self.gain * self.sample_time
+        self._output_filter = ResidualFilter(2, preset.settings.mo_filter_coefficient)
         self.residual: tuple[float, float] = (0.0, 0.0)
         self._momentum = (0.0, 0.0)
         self._last_n: int | None = None
@@ -225,4 +251,5 @@ class MomentumObserver(Detector):
             self.residual = (rx, ry)
         self._momentum = (px, py)
         self._last_n = state.n
-        return math.sqrt(rx * rx + ry * ry)
+        fx, fy = self._output_filter(self.residual)
+        return math.sqrt(fx * fx + fy * fy)

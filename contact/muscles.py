@@ -8,7 +8,7 @@ import math
 from collections.abc import Sequence
 
 from contact.chain import ChainKinematics
-from contact.detectors import NAN, NAN3, Detector, register_detector
+from contact.detectors import NAN, NAN3, Detector, ResidualFilter, register_detector
 from contact.estimation import LowPassTrack, SampleClock, SampledEstimator
 from contact.kinematics import COS_ALPHA, SIN_ALPHA, section_from_lengths
 from contact.presets import OctArmModel, Preset
@@ -305,7 +305,8 @@ class MuscleMomentumObserver(Detector):
     """The generalized-momentum observer of the chain (MODELS.md §6), r_n = (1 − K_O T_s) r_{n−1} + K_O (p_n −
     p_{n−1} − T_s (τ_n + β_n)) over all 3n coordinates, reported as the force at the distal tip that residual
     implies, ‖(J Jᵀ)⁻¹ J r‖ [N] with J the distal tip's Jacobian (the residual mixes N and N·m; a force is what a
-    threshold can be set in). `.residual` is r. After any invalid sample it re-anchors, as the Tendril's."""
+    threshold can be set in), r after the preset's residual filter. `.residual` is r. After any invalid sample it
+    re-anchors, as the Tendril's."""
 
     unit = "N"
 
@@ -315,6 +316,7 @@ class MuscleMomentumObserver(Detector):
         self.gain = preset.settings.mo_gain
         self.sample_time = preset.settings.sample_time
         self._decay = 1.0 - self.gain * self.sample_time
+        self._output_filter = ResidualFilter(3 * preset.model.sections, preset.settings.mo_filter_coefficient)
         self.residual = [0.0] * (3 * preset.model.sections)
         self._momentum: list[float] | None = None
         self._last_n: int | None = None
@@ -331,7 +333,7 @@ class MuscleMomentumObserver(Detector):
                              for p, old, f, r in zip(momentum, self._momentum, rest, self.residual)]
         self._momentum = momentum
         self._last_n = state.n
-        return _tip_force_norm(state.chain.jacobians[-1], self.residual)
+        return _tip_force_norm(state.chain.jacobians[-1], self._output_filter(self.residual))
 
 
 def _tip_force_norm(rows: list[list[float]], residual: Sequence[float]) -> float:

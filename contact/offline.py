@@ -249,6 +249,9 @@ def momentum_observer(est: OfflineEstimate) -> Output:
     anchors = np.concatenate(([True], np.diff(L.n[k]) != 1))
     rx = _anchored_recursion(np.concatenate(([0.0], ux)), anchors, 1.0 - K * Ts)
     ry = _anchored_recursion(np.concatenate(([0.0], uy)), anchors, 1.0 - K * Ts)
+    a = settings.mo_filter_coefficient
+    if a is not None:   # contact.detectors.ResidualFilter: two stages from zero over the evaluated samples
+        rx, ry = (lfilter([1.0 - a], [1.0, -a], lfilter([1.0 - a], [1.0, -a], r)) for r in (rx, ry))
     return est.output(k, _norm(rx, ry)), None
 
 

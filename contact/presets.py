@@ -97,6 +97,7 @@ class Settings:
     bridge: int
     dim_window: int
     mo_gain: float
+    mo_filter_corner: float
     event_release: float
     event_refractory: float
     event_spacing: float
@@ -105,6 +106,13 @@ class Settings:
     def filter_coefficient(self) -> float:
         """a = exp(−2π f_c T_s) of each first-order stage."""
         return math.exp(-2.0 * math.pi * self.filter_corner * self.sample_time)
+
+    @property
+    def mo_filter_coefficient(self) -> float | None:
+        """a of each of the two stages on the observer's residual; None without that filter."""
+        if self.mo_filter_corner == 0.0:
+            return None
+        return math.exp(-2.0 * math.pi * self.mo_filter_corner * self.sample_time)
 
 
 @dataclass(frozen=True)
@@ -138,6 +146,7 @@ _SETTING_CHECKS: dict[str, tuple[typing.Callable[[Any], bool], str]] = {
     "bridge": (lambda v: v >= 0, "must be >= 0"),
     "dim_window": (lambda v: v >= 1, "must be >= 1"),
     "mo_gain": (lambda v: v > 0.0, "must be > 0"),
+    "mo_filter_corner": (lambda v: v >= 0.0, "must be >= 0 (0: no filter on the residual)"),
     "event_release": (lambda v: 0.0 < v <= 1.0, "must be in (0, 1]"),
     "event_refractory": (lambda v: v >= 0.0, "must be >= 0"),
     "event_spacing": (lambda v: v >= 0.0, "must be >= 0"),
@@ -267,6 +276,9 @@ def _check_settings(path: Path, settings: Settings, sources: Mapping[str, str]) 
     nyquist = 0.5 / settings.sample_time
     if settings.filter_corner >= nyquist:
         raise ValueError(f"{path}: {sources['filter_corner']}.filter_corner = {settings.filter_corner}: "
+                         f"must be below the Nyquist frequency {nyquist} Hz")
+    if settings.mo_filter_corner >= nyquist:
+        raise ValueError(f"{path}: {sources['mo_filter_corner']}.mo_filter_corner = {settings.mo_filter_corner}: "
                          f"must be below the Nyquist frequency {nyquist} Hz")
     if settings.mo_gain * settings.sample_time >= 1.0:
         raise ValueError(f"{path}: {sources['mo_gain']}.mo_gain = {settings.mo_gain}: "

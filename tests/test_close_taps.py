@@ -27,7 +27,7 @@ def _taps(rng: random.Random, start: float, forces: tuple[float, float]) -> list
 def tendril_plan(seed: int, theta: list[float]) -> dict:
     return {"plan": {"name": f"tendril-close-{seed}", "plant": "tendril", "duration": 15.0, "seed": seed},
             "operator": {"goal": "hold", "theta": theta}, "impact": _taps(random.Random(seed), 1.0, (0.3, 0.8)),
-            "dut": {"node": NODE, "preset": "model-static"}}
+            "dut": {"node": NODE, "preset": "tuned-static"}}
 
 
 def octarm_plan(seed: int, theta: list[float]) -> dict:
@@ -49,13 +49,12 @@ def test_the_momentum_observer_finds_taps_1_s_apart_without_a_dead_time(make, se
     assert result.measurement("mo.false_alarms").value == 0
 
 
-def test_the_presets_these_plans_use_have_no_dead_time():
+def test_no_preset_of_any_robot_has_a_dead_time():
+    """Issue 12, item 4: every preset finds taps 1 s apart by what it measures, not by sitting out the swing."""
     import tomllib
-    from pathlib import Path
 
-    from contact.presets import load_preset
+    from contact.presets import MODEL_TYPES, load_preset, preset_file
 
-    assert load_preset("tendril", "model-static").settings.event_spacing == 0.0
-    octarm = tomllib.loads((Path(__file__).resolve().parents[1] / "contact" / "presets" / "octarm.toml").read_text())
-    for name in octarm["presets"]:
-        assert load_preset("octarm", name).settings.event_spacing == 0.0, name
+    for robot in MODEL_TYPES:
+        for name in tomllib.loads(preset_file(robot).read_text())["presets"]:
+            assert load_preset(robot, name).settings.event_spacing == 0.0, (robot, name)

@@ -143,6 +143,8 @@ def test_unknown_key_names_the_file_and_the_key(tmp_path, edit, key):
     (lambda text: text.replace("mo_gain = 50.0            #", 'mo_gain = "fast"          #'), "settings.mo_gain"),
     (lambda text: text.replace("dim_window = 10", "dim_window = 2.5"), "settings.dim_window"),
     (lambda text: text.replace("filter_corner = 30.0", "filter_corner = 600.0"), "settings.filter_corner"),
+    (lambda text: text.replace("mo_filter_corner = 0.0 ", "mo_filter_corner = 500.0"), "settings.mo_filter_corner"),
+    (lambda text: text.replace("mo_filter_corner = 0.0 ", "mo_filter_corner = -1.0"), "settings.mo_filter_corner"),
     (lambda text: text.replace("g = [0.0, 0.0, 9.81]", "g = [0.0, 9.81]"), "model.g"),
     (lambda text: text.replace("m_tip = 0.012", "m_tip = -0.012"), "model.m_tip"),
     (lambda text: text.replace("mo_gain = 50.0\n", "mo_gain = 2000.0\n"), "presets.tuned-moving.mo_gain"),
@@ -284,15 +286,17 @@ def torque_step():
     return torque, 0.3, simulate_torque_step(torque, 0.3)
 
 
-@pytest.mark.parametrize("filtered", [False, True])
+@pytest.mark.parametrize("filtered, residual_corner", [(False, 0.0), (True, 0.0), (True, 6.0)])
 @pytest.mark.parametrize("ratio", [0.2, 0.5, 0.8])
-def test_mo_crosses_threshold_after_the_first_order_latency(torque_step, filtered, ratio):
+def test_mo_crosses_threshold_after_the_first_order_latency(torque_step, filtered, residual_corner, ratio):
     """Unfiltered: the crossing comes −ln(1 − ε/A)/K_O after the step, within one sample. Filtered (production: θ,
     θ̇ and the tension moment all through the 2-stage low-pass): r is the ideal A(1 − e^{−K_O t}) through that
-    low-pass, so the crossing comes where that filtered curve crosses ε, within one sample."""
+    low-pass, so the crossing comes where that filtered curve crosses ε, within one sample. With the residual's own
+    filter (`mo_filter_corner`), the output is that curve through two more stages at the residual's corner."""
     torque, step_time, (t, theta, T) = torque_step
     A = math.hypot(*torque)
     preset = MOVING if filtered else MOVING.with_settings(filter_stages=0)
+    preset = preset.with_settings(mo_filter_corner=residual_corner)
     settings = preset.settings
     epsilon = ratio * A
     values, above, _, _ = run_online(preset, t, lengths_of(theta), T, ["mo"], {"mo": epsilon})
@@ -302,13 +306,17 @@ def test_mo_crosses_threshold_after_the_first_order_latency(torque_step, filtere
     K = settings.mo_gain
     ideal = np.where(after, A * (1 - np.exp(-K * (t - step_time))), 0.0)
     if filtered:
-        expected = t[np.argmax(low_pass(ideal, settings.filter_coefficient, settings.filter_stages) >= epsilon)]
+        curve = low_pass(ideal, settings.filter_coefficient, settings.filter_stages)
+        if residual_corner:
+            curve = low_pass(curve, math.exp(-2 * math.pi * residual_corner * TS), 2)
+        expected = t[np.argmax(curve >= epsilon)]
     else:
         expected = step_time - math.log(1 - ratio) / K
     assert abs(crossing - expected) <= TS + 1e-9
     quiet = (t > 0.1) & (t < step_time)
     assert np.max(r[quiet]) < 0.01 * A                          # the model explains the moving robot
-    assert r[-1] == pytest.approx(A, rel=0.02)                  # r → τ_ext
+    settled = curve[-1] if residual_corner else A               # the slower filter has not settled yet
+    assert r[-1] == pytest.approx(settled, rel=0.02)            # r → τ_ext
 
 
 @pytest.mark.parametrize("filtered", [False, True])

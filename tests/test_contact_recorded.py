@@ -3,6 +3,8 @@ where it skipped one) and which of them its guard withheld, and the offline dete
 reproduce the node's reported detections from the log alone — with lost, frozen, corrupted and late frames."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -70,8 +72,11 @@ def test_the_log_gives_back_the_samples_the_node_used(tmp_path):
 
 
 def test_offline_over_the_log_reproduces_the_node_detections_with_bad_frames(tmp_path):
-    _, record, log, _ = run({**HOLD, "fault": FAULTS}, tmp_path)
+    # the DIM at 0.12 N, under the swing a tap leaves: it fires all through the swing, and the guard has work to do
+    held = {**HOLD, "dut": {**HOLD["dut"], "config": {"thresholds": {"dim": 0.12}}}}
+    _, record, log, _ = run({**held, "fault": FAULTS}, tmp_path)
     preset = load_preset("tendril", "tuned-static")
+    preset = replace(preset, thresholds={**preset.thresholds, "dim": 0.12})
     samples = read_can_log(log)
     outputs = run_offline(preset, samples.times, samples.lengths, samples.tensions)
     for detector, threshold in preset.thresholds.items():
@@ -80,10 +85,12 @@ def test_offline_over_the_log_reproduces_the_node_detections_with_bad_frames(tmp
                                samples.guarded)
         assert len(offline) == len(online), detector
         assert np.allclose(offline, online, rtol=0, atol=1e-9), detector
-    # the guard matters here: a bad frame just before the second tap withholds the DIM's event for it
-    reported = [d.t for d in record.detections if d.detector == "dim"]
-    unguarded = event_onsets(samples.times, outputs.values["dim"], preset.threshold("dim"), preset.settings)
-    assert len(reported) == 1 and len(unguarded) == 2 and abs(unguarded[0] - reported[0]) < 1e-9
+    # the guard matters here: a bad frame just before the second tap (5.5 s) withholds the DIM's event for it
+    reported = {round(d.t, 6) for d in record.detections if d.detector == "dim"}
+    unguarded = {round(t, 6) for t in event_onsets(samples.times, outputs.values["dim"], preset.threshold("dim"),
+                                                   preset.settings)}
+    second_tap = {t for t in unguarded if 5.5 <= t < 5.6}
+    assert reported < unguarded and second_tap and not second_tap & reported
 
 
 def test_a_file_that_is_not_a_can_log_is_a_clear_error(tmp_path):
