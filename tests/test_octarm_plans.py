@@ -30,6 +30,17 @@ def static_plan(seed: int) -> dict:
             "impact": impacts, "dut": {**NODE, "preset": "tuned-static"}}
 
 
+def pushes_plan(seed: int) -> dict:
+    """static-pushes.toml's kind: hand pushes of 50-150 ms, growing from 8 to 20 N."""
+    rng = random.Random(seed)
+    forces = sorted(rng.uniform(8.0, 20.0) for _ in range(5))
+    impacts = [{"t": 3.0 + 4.0 * k + rng.uniform(-0.5, 0.5), "duration": rng.uniform(0.05, 0.15),
+                "peak_force": force, "direction": _lateral(rng)} for k, force in enumerate(forces)]
+    return {"plan": {"name": f"octarm-pushes-{seed}", "plant": "octarm", "duration": 23.0, "seed": seed},
+            "plant": {"inputs": PRESSURISED}, "operator": {"goal": "hold", "theta": [0.0] * 6},
+            "impact": impacts, "dut": {**NODE, "preset": "tuned-static"}}
+
+
 def moving_plan(seed: int) -> dict:
     rng = random.Random(seed)
     impacts, t = [], 4.0
@@ -49,3 +60,14 @@ def test_the_tuned_presets_find_every_tap_of_another_schedule(make, detectors, t
     for detector in detectors:
         assert result.measurement(f"{detector}.recall").value == 1.0, detector
         assert result.measurement(f"{detector}.false_alarms").value == 0, detector
+
+
+def test_the_lp_finds_hand_pushes_and_only_the_momentum_observer_tells_them_from_the_swing(tmp_path, built_fmus):
+    """Paper 1's static LP on pushes of another schedule: most are found; the swing each push leaves reaches the
+    LP's (and the LVN's) contact level, and only the MO, which models that swing, separates them."""
+    result = run_plan(load_plan_data(pushes_plan(22), "generated.toml"), RunOptions(out_dir=str(tmp_path)))
+    value = {m.name: m.value for m in result.measurements}
+    assert value["lp.recall"] >= 0.8
+    assert value["dim.recall"] == value["lvn.recall"] == value["mo.recall"] == 1.0
+    assert value["mo.false_alarms"] == 0 and value["mo.separation"] > 2.0
+    assert value["lp.separation"] < 1.0 and value["lvn.separation"] < 1.0
