@@ -4,7 +4,7 @@ contact.offline runs the very same expressions. The OctArm's own detectors are i
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import ClassVar
 
 from contact.estimation import SampleState
@@ -107,24 +107,25 @@ class ObserverTerms:
 class ResidualFilter:
     """Two cascaded first-order stages on an observer's residual vector (`mo_filter_corner`; identity without it).
 
-    In the observer's linear range this equals running its inputs through a slower filter: it trades a few tens of
-    ms of latency for the quantisation noise the backward-difference rates carry into p = M q̇ (findings, "The
-    momentum observer's own filter"). The state starts at zero, as the residual does."""
+    In the observer's linear range this equals running its inputs through a slower filter: it trades some latency
+    (on the Tendril at 6 Hz, 27 ms median against 13 ms) for the quantisation noise the backward-difference rates
+    carry into p = M q̇ (docs/findings.md, "The Tendril held static, without a dead time"). The state starts at
+    zero, as the residual does, and advances with every sample the observer evaluates."""
 
-    __slots__ = ("a", "b", "_stages")
+    __slots__ = ("coefficient", "_stages")
 
     def __init__(self, width: int, coefficient: float | None):
-        self.a = coefficient
-        self.b = None if coefficient is None else 1.0 - coefficient
+        self.coefficient = coefficient
         self._stages = [[0.0] * width, [0.0] * width]
 
-    def __call__(self, residual: list[float] | tuple[float, ...]) -> list[float] | tuple[float, ...]:
-        if self.a is None:
+    def __call__(self, residual: Sequence[float]) -> Sequence[float]:
+        a = self.coefficient
+        if a is None:
             return residual
-        a, b = self.a, self.b
+        gain = 1.0 - a
         x = residual
         for k, y in enumerate(self._stages):
-            x = self._stages[k] = [a * yi + b * xi for yi, xi in zip(y, x)]
+            x = self._stages[k] = [a * yi + gain * xi for yi, xi in zip(y, x)]
         return x
 
 
@@ -251,5 +252,5 @@ class MomentumObserver(Detector):
             self.residual = (rx, ry)
         self._momentum = (px, py)
         self._last_n = state.n
-        fx, fy = self._output_filter(self.residual)
-        return math.sqrt(fx * fx + fy * fy)
+        out_x, out_y = self._output_filter(self.residual)
+        return math.sqrt(out_x * out_x + out_y * out_y)

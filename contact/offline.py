@@ -250,9 +250,15 @@ def momentum_observer(est: OfflineEstimate) -> Output:
     rx = _anchored_recursion(np.concatenate(([0.0], ux)), anchors, 1.0 - K * Ts)
     ry = _anchored_recursion(np.concatenate(([0.0], uy)), anchors, 1.0 - K * Ts)
     a = settings.mo_filter_coefficient
-    if a is not None:   # contact.detectors.ResidualFilter: two stages from zero over the evaluated samples
-        rx, ry = (lfilter([1.0 - a], [1.0, -a], lfilter([1.0 - a], [1.0, -a], r)) for r in (rx, ry))
+    if a is not None:
+        rx, ry = _two_stages(rx, a), _two_stages(ry, a)
     return est.output(k, _norm(rx, ry)), None
+
+
+def _two_stages(values: np.ndarray, a: float) -> np.ndarray:
+    """contact.detectors.ResidualFilter over the evaluated samples: two first-order stages, from zero."""
+    once = lfilter([1.0 - a], [1.0, -a], values)
+    return lfilter([1.0 - a], [1.0, -a], once)
 
 
 def _anchored_recursion(u: np.ndarray, anchors: np.ndarray, decay: float) -> np.ndarray:

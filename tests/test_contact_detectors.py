@@ -32,7 +32,10 @@ PAPER = load_preset("tendril", "paper1-tendril-static")
 # must raise nothing, so these tests use it with the LW at the motion p99 of the prototype (MODELS.md §4a).
 MOVING = replace(load_preset("tendril", "tuned-moving"),
                  thresholds={**load_preset("tendril", "tuned-moving").thresholds, "lw": 0.07})
-STATIC = load_preset("tendril", "tuned-static")
+# tuned-static's settings (no dead time, the MO's residual filter) with thresholds a held tendril's noise could
+# reach: its own LVN and LW sit above anything short of a tap's swing, which would leave these tests nothing to check
+STATIC = replace(load_preset("tendril", "tuned-static"),
+                 thresholds={"lw": 0.006, "lvn": 0.002, "lvn_raw": 0.05, "dim": 0.12, "mo": 0.0075})
 UNFILTERED = MOVING.with_settings(filter_stages=0, warmup=0)
 
 
@@ -390,11 +393,12 @@ def synthetic_run(seed: int, seconds: float = 20.0, dropouts: bool = False):
     return t[keep], dL[keep], T[keep]
 
 
+@pytest.mark.parametrize("preset", [MOVING, MOVING.with_settings(mo_filter_corner=6.0)], ids=["mo", "mo-filtered"])
 @pytest.mark.parametrize("dropouts", [False, True])
-def test_online_and_offline_agree(dropouts):
+def test_online_and_offline_agree(dropouts, preset):
     t, dL, T = synthetic_run(31, dropouts=dropouts)
-    online, _, direction, _ = run_online(MOVING, t, dL, T)
-    offline = run_offline(MOVING, t, dL, T)
+    online, _, direction, _ = run_online(preset, t, dL, T)
+    offline = run_offline(preset, t, dL, T)
     for detector_id, values in online.items():
         other = offline.values[detector_id]
         assert np.array_equal(np.isnan(values), np.isnan(other)), detector_id

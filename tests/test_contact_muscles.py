@@ -92,6 +92,31 @@ def test_the_momentum_observer_is_silent_in_free_motion_and_sees_a_tap(built_fmu
     assert 0.3 * 2.0 < tapped.max() < 2.0                            # the observer's low-pass of a 20 ms tap
 
 
+def test_the_observers_residual_filter_smooths_r_and_nothing_else(built_fmus):
+    """`mo_filter_corner` on the OctArm: r itself is the unfiltered observer's, sample for sample, and the output is
+    the distal tip force of r through two first-order stages from zero, F = (J Jᵀ)⁻¹ J r̃ (numpy here)."""
+    times, lengths, pressures = _swing(2.0)
+    plain, smoothed = DetectorBank(PRESET), DetectorBank(PRESET.with_settings(mo_filter_corner=6.0))
+    a = math.exp(-2.0 * math.pi * 6.0 * PRESET.settings.sample_time)
+    stages = [np.zeros(9), np.zeros(9)]
+    compared = 0
+    for t, L, p in zip(times, lengths, pressures):
+        for bank in (plain, smoothed):
+            bank.update(round(t * 1e9), list(L), list(p))
+        output = smoothed.detectors["mo"].value
+        if not math.isfinite(output):
+            continue
+        r = np.array(plain.detectors["mo"].residual)
+        assert np.array_equal(r, smoothed.detectors["mo"].residual)
+        stages[0] = a * stages[0] + (1 - a) * r
+        stages[1] = a * stages[1] + (1 - a) * stages[0]
+        J = np.array(plain.state.chain.jacobians[-1])
+        force = np.linalg.solve(J @ J.T, J @ stages[1])
+        assert output == pytest.approx(np.linalg.norm(force), rel=1e-9, abs=1e-12)
+        compared += 1
+    assert compared > 1000
+
+
 def test_lost_pressures_compare_the_pressures_with_the_last_commands():
     bank = DetectorBank.from_preset("octarm", "tuned-static")
     quiet, lengths = [3e5] * 9, [0.07] * 9

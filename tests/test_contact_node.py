@@ -19,7 +19,9 @@ from harness.runner import Run, RunOptions, run_plan
 QUIET_HOLD = {
     "plan": {"name": "quiet-hold", "plant": "tendril", "duration": 3.0, "seed": 3},
     "operator": {"goal": "hold", "theta": [0.0, 0.0]},
-    "dut": {"node": "contact.continuum:ContinuumNode", "preset": "tuned-static"},
+    # thresholds a quiet hold's noise could reach (tuned-static's own LVN and LW sit above a tap's swing)
+    "dut": {"node": "contact.continuum:ContinuumNode", "preset": "tuned-static",
+            "config": {"thresholds": {"lw": 0.006, "lvn": 0.002, "dim": 0.12}}},
 }
 
 
@@ -70,16 +72,14 @@ def _bad_checksum(message) -> bool:
 
 def test_every_detector_the_node_runs_is_scored_and_a_silent_one_has_recall_zero():
     """No expectation names any detector here: the result still scores all five the preset runs. The raw LVN at the
-    paper's 0.05 m/s never fires on a 0.8 N tap at 25 µm encoders (at most one count per sample), so recall 0; the
-    filtered LVN and the LW, their thresholds above the swing a tap leaves, stay silent too."""
-    tap = {"t": 1.0, "duration": 0.02, "peak_force": 0.8, "direction": [1.0, 0.0, 0.0]}
+    paper's 0.05 m/s never fires on a 0.4 N tap at 25 µm encoders (at most one count per sample), so recall 0."""
+    tap = {"t": 1.0, "duration": 0.02, "peak_force": 0.4, "direction": [1.0, 0.0, 0.0]}
     result = run_plan(plan({**QUIET_HOLD, "impact": [tap]}), RunOptions())
     values = {m.name: m.value for m in result.measurements}
     assert values["truth.episodes"] == 1
     assert {f"{d}.recall" for d in ("lw", "lvn_raw", "lvn", "dim", "mo")} <= set(values)
     assert values["lvn_raw.recall"] == 0.0 and values["lvn_raw.detections"] == 0
-    assert values["lvn.recall"] == values["lw.recall"] == 0.0
-    assert values["dim.recall"] == values["mo.recall"] == 1.0
+    assert values["dim.recall"] == values["lvn.recall"] == values["mo.recall"] == 1.0
 
 
 def test_the_same_corruption_would_look_like_contact_without_the_checks():

@@ -72,11 +72,13 @@ def test_the_log_gives_back_the_samples_the_node_used(tmp_path):
 
 
 def test_offline_over_the_log_reproduces_the_node_detections_with_bad_frames(tmp_path):
-    # the DIM at 0.12 N, under the swing a tap leaves: it fires all through the swing, and the guard has work to do
-    held = {**HOLD, "dut": {**HOLD["dut"], "config": {"thresholds": {"dim": 0.12}}}}
+    # the DIM, the LVN and the LW under the swing a tap leaves: they fire all through it, so every detector's
+    # onsets are there to compare and the guard has work to do
+    low = {"dim": 0.12, "lvn": 0.002, "lw": 0.006}
+    held = {**HOLD, "dut": {**HOLD["dut"], "config": {"thresholds": low}}}
     _, record, log, _ = run({**held, "fault": FAULTS}, tmp_path)
     preset = load_preset("tendril", "tuned-static")
-    preset = replace(preset, thresholds={**preset.thresholds, "dim": 0.12})
+    preset = replace(preset, thresholds={**preset.thresholds, **low})
     samples = read_can_log(log)
     outputs = run_offline(preset, samples.times, samples.lengths, samples.tensions)
     for detector, threshold in preset.thresholds.items():

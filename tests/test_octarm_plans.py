@@ -1,6 +1,6 @@
-"""The OctArm presets against schedules their plans do not contain: the static and moving taps of
-test_plans/octarm/ regenerated with other seeds (other directions, forces and times in the same ranges), so the
-tuned thresholds are shown to hold beyond the committed plans."""
+"""The OctArm presets against schedules their plans do not contain: the static taps, the hand pushes and the moving
+taps of test_plans/octarm/ regenerated with other seeds (other directions, forces, durations and times in the same
+ranges), so the tuned thresholds are shown to hold beyond the committed plans."""
 from __future__ import annotations
 
 import math
@@ -31,7 +31,7 @@ def static_plan(seed: int) -> dict:
 
 
 def pushes_plan(seed: int) -> dict:
-    """static-pushes.toml's kind: hand pushes of 50-150 ms, growing from 8 to 20 N."""
+    """Pushes like static-pushes.toml's (50-150 ms, 8-20 N, growing), drawn in another order."""
     rng = random.Random(seed)
     forces = sorted(rng.uniform(8.0, 20.0) for _ in range(5))
     impacts = [{"t": 3.0 + 4.0 * k + rng.uniform(-0.5, 0.5), "duration": rng.uniform(0.05, 0.15),
