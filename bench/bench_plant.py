@@ -1,4 +1,4 @@
-"""Cost of one 1 ms communication step of each robot's plant FMU (the Tendril, the OctArm): through harness.plant
+"""Cost of one 1 ms communication step of each robot's plant FMU (the Tendril, the OctArm, the arm): through harness.plant
 (write inputs, doStep, read all outputs), the same three calls as a bare ctypes loop, and the C model alone (one
 long doStep, no Python per step). Prints figures and ratios; asserts nothing."""
 from __future__ import annotations
@@ -23,6 +23,13 @@ ROBOTS = {
                                                        "obstacle_1_nx", "obstacle_1_d", "obstacle_1_vx"],
                {"start_in_equilibrium": 0.0, "theta_x_start_3": 0.4},
                {**{f"p_cmd_{i}": 300e3 for i in range(1, 10)}, "obstacle_1_nx": -1.0, "obstacle_1_d": -0.3}),
+    # the arm held by gravity-balancing torques against a sphere pressing its forearm: every output read, the 60
+    # taxels among them
+    "Arm": ([f"tau_m_{i}" for i in range(1, 5)] + ["pulse_2_onset", "pulse_2_duration", "pulse_2_peak",
+                                                  "sphere_1_cx", "sphere_1_cy", "sphere_1_vy"],
+            {"q_start_1": 0.3, "q_start_4": 0.4},
+            {"tau_m_1": 2.0, "tau_m_4": 0.8, "sphere_1_cx": 0.45, "sphere_1_cy": 0.068, "sphere_1_radius": 0.04,
+             "sphere_1_stiffness": 8563.0}),
 }
 
 
@@ -113,7 +120,8 @@ def main() -> None:
             bare, alone = best(bare_us, version, model), best(model_us, version, model)
             print(f"{version:>4} {wrapped:>11.2f} us {reference:>9.2f} us {bare:>9.2f} us {alone:>6.2f} us "
                   f"{wrapped / bare:>12.2f}x {wrapped / alone:>10.1f}x")
-    print("targets: wrapper <= 1.5x bare; Tendril step <= 10 us; OctArm step <= 100 us (issue 12)")
+    print("targets: wrapper <= 1.5x bare; Tendril step <= 10 us; OctArm step <= 100 us (issue 12); "
+          "arm step <= 50 us with the 60 taxels read (issue 13)")
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ class FmuProfile:
     swing_inputs: dict[str, float]              # commands, a pulse, a wall and a sphere for a motion with contact
     swing_outputs: tuple[str, ...]
     unbounded_inputs: tuple[str, ...] = field(default=())  # inputs without a declared range
+    slots: tuple[int, int] = (6, 2)             # obstacle slots: half-spaces, spheres
 
 
 PROFILES = {
@@ -69,6 +70,28 @@ PROFILES = {
         swing_outputs=("s_1", "theta_x_2", "theta_y_3", "tip_3_x", "tip_3_y", "tip_2_z", "p_5", "dL_9",
                        "site_3_impulse_y", "site_2_force_x", "obstacle_1_force", "sphere_1_force"),
         unbounded_inputs=("p_cmd_1",),
+    ),
+    "Arm": FmuProfile(
+        model="Arm", state="q_1", command="tau_m_1", command_value=1.0, fixed="K_J_1", fixed_values=(290.0, 280.0),
+        positive=("m_upper", "m_upper and m_fore must be positive"), max_pulse_peak=100.0,
+        out_of_range_parameters=(("K_J_1", -1.0), ("link_radius", -0.01), ("substep", 1e-8), ("friction_mu", -0.5),
+                                 ("coulomb_eps", -1.0)),
+        non_finite_parameters=(("g_x", INF), ("substep", INF), ("K_J_2", INF), ("m_fore", INF), ("g_z", NAN),
+                               ("q_start_3", -INF), ("q_start_1", NAN)),
+        bounded_parameters=(),
+        moving_start={"q_start_4": 0.5},
+        blow_up={"q_start_1": 0.5, "B_m_1": 1e-300},
+        site_1_start=(0.15, 0.0, 0.03),
+        swing_parameters={"q_start_1": 0.8, "q_start_2": 0.3, "q_start_4": -0.5, "g_z": 3.0},
+        swing_inputs={"tau_m_1": 1.0, "tau_m_4": 0.3, "pulse_1_onset": 0.1, "pulse_1_duration": 0.004,
+                      "pulse_1_peak": 3.0, "pulse_1_dir_z": 1.0, "pulse_1_dir_x": 0.0, "pulse_2_onset": 0.2,
+                      "pulse_2_duration": 0.004, "pulse_2_peak": 5.0, "pulse_2_dir_y": -1.0, "obstacle_1_nx": -1.0,
+                      "obstacle_1_d": -0.52, "sphere_1_cx": 0.40, "sphere_1_cy": 0.36, "sphere_1_cz": 0.0,
+                      "sphere_1_radius": 0.05},
+        swing_outputs=("q_1", "q_2", "q_4", "dq_2", "tau_J_1", "theta_3", "taxel_25", "site_2_impulse_x",
+                       "site_1_force_z", "obstacle_1_force", "sphere_1_force", "site_1_unobservable_x"),
+        unbounded_inputs=("tau_m_1",),
+        slots=(4, 4),
     ),
 }
 

@@ -320,9 +320,10 @@ def test_the_interface_inputs_declare_their_ranges(built_fmus, model):
         ranges = _declared_ranges(path)
         assert ranges["pulse_1_peak"] == (0.0, profile.max_pulse_peak) and ranges["pulse_1_shape"] == (0.0, 1.0)
         assert ranges["pulse_1_duration"] == (0.0, math.inf)
-        for k in range(1, 7):
+        half_spaces, spheres = profile.slots
+        for k in range(1, half_spaces + 1):
             assert ranges[f"obstacle_{k}_stiffness"] == (0.0, 1e6) and ranges[f"obstacle_{k}_damping"][0] == 0.0
-        for k in (1, 2):
+        for k in range(1, spheres + 1):
             assert ranges[f"sphere_{k}_radius"] == (0.0, math.inf) and ranges[f"sphere_{k}_stiffness"] == (0.0, 1e6)
         assert ranges["substep"] == (1e-7, math.inf) and ranges["contact_exponent"] == (1.0, math.inf)
         assert all(math.isfinite(bound) for name in profile.bounded_parameters for bound in ranges[name])
@@ -331,10 +332,11 @@ def test_the_interface_inputs_declare_their_ranges(built_fmus, model):
 
 @pytest.mark.parametrize("name, value", [("pulse_1_peak", "above"), ("pulse_1_peak", math.inf),
                                          ("pulse_1_peak", -0.1), ("pulse_1_shape", 2.0), ("pulse_1_shape", math.nan),
-                                         ("obstacle_6_stiffness", 1.5e6), ("sphere_2_radius", -1.0),
+                                         ("obstacle_last_stiffness", 1.5e6), ("sphere_2_radius", -1.0),
                                          ("sphere_1_damping", -0.3), ("pulse_1_duration", -1e-3)])
 def test_a_value_outside_its_declared_range_is_refused_when_set(raw, name, value):
     value = raw.profile.max_pulse_peak * (1 + 1e-7) if value == "above" else value
+    name = name.replace("obstacle_last", f"obstacle_{raw.profile.slots[0]}")
     raw.initialize()
     assert raw.do_step(0.0, 1e-3) == OK
     before = raw.get(raw.vr[name])

@@ -32,7 +32,18 @@ OCTARM_TABLE = {
     "c_m": (30.0, "N.s/m"), "tau_p": (0.15, "s"), "gamma": (1.2, "1"), "p_max": (700e3, "Pa"),
     "p_atm": (101.3e3, "Pa"), "g_x": (0.0, "m/s2"), "g_y": (0.0, "m/s2"), "g_z": (9.81, "m/s2"),
 }
-TABLES = {"Tendril": TENDRIL_TABLE, "OctArm": OCTARM_TABLE}
+# MODELS.md §4c table (the sensor rows live in fixtures/sensors/)
+ARM_TABLE = {
+    "m_upper": (1.5, "kg"), "com_upper": (0.15, "m"), "m_fore": (1.0, "kg"), "com_fore": (0.12, "m"),
+    "upper_length": (0.30, "m"), "fore_length": (0.30, "m"), "link_radius": (0.03, "m"),
+    "K_J_1": (295.0, "N.m/rad"), "K_J_2": (248.0, "N.m/rad"), "K_J_3": (106.0, "N.m/rad"), "K_J_4": (106.0, "N.m/rad"),
+    "D_J_1": (0.15, "N.m.s/rad"), "D_J_4": (0.15, "N.m.s/rad"), "B_m_1": (0.02, "kg.m2"), "B_m_2": (0.02, "kg.m2"),
+    "B_m_3": (0.01, "kg.m2"), "B_m_4": (0.01, "kg.m2"), "D_m_1": (0.05, "N.m.s/rad"), "D_m_3": (0.05, "N.m.s/rad"),
+    "tau_C_2": (0.1, "N.m"), "tau_C_4": (0.1, "N.m"), "g_x": (9.81, "m/s2"), "g_y": (0.0, "m/s2"),
+    "g_z": (0.0, "m/s2"), "skin_pitch_around": (0.0215, "m"), "skin_pitch_along": (0.022, "m"),
+    "skin_first_along": (0.05, "m"), "skin_sigma": (0.010, "m"),
+}
+TABLES = {"Tendril": TENDRIL_TABLE, "OctArm": OCTARM_TABLE, "Arm": ARM_TABLE}
 BOTH = [(model, version) for model in ROBOT_MODELS for version in (3, 2)]
 
 
@@ -60,7 +71,7 @@ def test_description_has_every_table_parameter_with_unit(built_fmus, model):
         assert float(variables[name].start) == pytest.approx(default), name
         assert (variables[name].unit or "1") == unit, name  # "1": dimensionless, written without a unit
     contacts = [n for n in variables if n.startswith("obstacle_") and n.endswith("_stiffness")]
-    assert len(contacts) == 6 and all(float(variables[n].start) == 2000.0 for n in contacts)
+    assert len(contacts) == PROFILES[model].slots[0] and all(float(variables[n].start) == 2000.0 for n in contacts)
 
 
 @pytest.mark.parametrize("model, version", BOTH)
@@ -118,6 +129,9 @@ README_FOLDS = {
     "OctArm": [(r"^(obstacle|sphere)_\d+_", r"\1_<k>_"), (r"^(pulse|site|tip)_\d_", r"\1_<j>_"),
                (r"^(p_cmd|dL|p)_\d$", r"\1_<i>"),
                (r"^(s|theta_x|theta_y|ds|dtheta_x|dtheta_y|s_start|theta_x_start|theta_y_start)_\d$", r"\1_<j>")],
+    "Arm": [(r"^(obstacle|sphere)_\d+_", r"\1_<k>_"), (r"^(pulse|site)_\d_(?!unobservable)", r"\1_<j>_"),
+            (r"^(K_J|D_J|B_m|D_m|tau_C|q_start|tau_m|brake|tau_J|theta|q|dq|ddq|dtheta)_\d$", r"\1_<i>"),
+            (r"^taxel_\d+$", "taxel_<n>")],
 }
 
 
