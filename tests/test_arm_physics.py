@@ -204,3 +204,78 @@ def test_energy_is_conserved_without_friction_damping_or_contact(arm, model):
     energy = kinetic + potential
     assert kinetic.max() > 0.1                                 # it swings
     assert np.abs(energy - energy[0]).max() < 1e-3 * kinetic.max()
+
+
+MATERIALS = {"sponge": 282.0, "rubber_sponge": 1326.0, "rubber": 7224.0, "wood": 8563.0}   # paper 2, Table 2
+P_C = 0.175
+
+
+def joint_4_only_pose() -> tuple[np.ndarray, np.ndarray]:
+    """A pose where a force along x4 at the forearm point 4p = (0, -P_C, 0) loads joint 4 alone: its line lies in
+    the forearm's plane, which holds joint 3's axis (so it meets it), and it passes through the shoulder (the axes of
+    joints 1 and 2) when the forearm folds back until (upper arm direction) . (forearm direction) = -P_C / L2."""
+    from scipy.optimize import brentq
+
+    def fold(q4):
+        q = (0.0, 0.0, 0.0, q4)
+        upper = oracle.point(q, UPPER, [0, 1, 0]) - oracle.point(q, UPPER, [0, 0, 0])
+        forearm = oracle.point(q, FORE, [0, -1, 0]) - oracle.point(q, FORE, [0, 0, 0])
+        return upper @ forearm + P_C / P.upper_length
+
+    q4 = brentq(fold, 0.0, math.pi)
+    # q1 + q4 = pi/2: joint 4's gravity torque m2 g L_M4 sin(q1 + q4) (eq. 8) at its maximum, where it does not
+    # change as the forearm gives way (its stiffness, ~1.2 N m/rad, would add to the sponge's 8.6)
+    q = np.array([0.5 * math.pi - q4, 0.0, 0.0, q4])
+    x4 = oracle.point(q, FORE, [1, 0, 0]) - oracle.point(q, FORE, [0, 0, 0])
+    return q, x4
+
+
+@pytest.mark.parametrize("material", MATERIALS)
+def test_pushing_a_material_gives_its_stiffness_and_the_series_stiffness_with_the_arm(arm, model, material):
+    """Paper 2 §4: the forearm, its joint 4 driven at constant speed by a PD (MODELS.md §4c's gains) and the other
+    motors braked, presses a ball of the material at P_C; force ÷ penetration is k_o, and Δτ_J4 ÷ (P_C² Δθ4) is
+    k_i = k_o k_r / (k_o + k_r) with k_r = K_J4 / P_C²."""
+    k_o, radius = MATERIALS[material], 0.01                    # a small ball: its contact point barely slides
+    q0, x4 = joint_4_only_pose()
+    contact = oracle.point(q0, FORE, [0.0, -P_C, 0.0])
+    centre = contact - (P.radius + radius) * x4                # touching at t = 0, on the far side of x4
+    jacobian = oracle.point_jacobian(q0, FORE, [0.0, -P_C, 0.0])
+    assert np.abs(jacobian[:, :3].T @ x4).max() < 1e-9        # the pose loads joint 4 alone
+    hold = model[2](list(q0)).ravel()
+    rate = -0.005 / P_C                                        # the contact point moves 5 mm/s into the ball
+    inputs = {"sphere_1_cx": centre[0], "sphere_1_cy": centre[1], "sphere_1_cz": centre[2],
+              "sphere_1_radius": radius, "sphere_1_stiffness": k_o, "sphere_1_damping": 0.2,
+              "brake_1": 1.0, "brake_2": 1.0, "brake_3": 1.0}
+    names = ["q_4", "theta_4", "dtheta_4", "tau_J_4", "sphere_1_force"] + [f"q_{i}" for i in (1, 2, 3)]
+    with Plant(arm) as plant:
+        plant.set_parameters(start(q0))
+        plant.set_inputs(inputs)
+        plant.initialize(0.0)
+        theta_start = plant.get("theta_4")
+        rows = []
+        for n in range(1000):
+            t = n * H                                          # the speed comes up smoothly (time constant 0.1 s)
+            target = theta_start + rate * (t - 0.1 * (1.0 - math.exp(-t / 0.1)))
+            speed = rate * (1.0 - math.exp(-t / 0.1))
+            theta, dtheta = plant.get("theta_4"), plant.get("dtheta_4")
+            plant.set_inputs({"tau_m_4": hold[3] + 800.0 * (target - theta) + 4.0 * (speed - dtheta)})
+            plant.do_step(t, H)
+            rows.append([plant.get(name) for name in names])
+    rows = np.array(rows)
+    early, late = rows[400], rows[950]
+    assert late[4] > 0.0 and early[4] > 0.0
+    k_r = 106.0 / P_C ** 2
+    expected = k_o * k_r / (k_o + k_r)
+    measured = (late[3] - early[3]) / (P_C ** 2 * (late[1] - early[1]))
+    # the sponge lets the forearm turn most, and its contact point slides by (h + r) dq4 along the forearm, so the
+    # lever grows past P_C: 1.2 % here
+    tolerance = 0.02 if material == "sponge" else 0.01
+    assert measured == pytest.approx(expected, rel=tolerance)
+    paper = {"sponge": 260.84, "rubber_sponge": 959.3, "rubber": 2343.78, "wood": 2469.04}[material]
+    assert measured == pytest.approx(paper, rel=tolerance)     # Table 2's k_i (k_r = 3468.6 there, 3461 here)
+    for row in (early, late):
+        q = np.concatenate([row[5:8], row[:1]])
+        start_, end = oracle.point(q, FORE, [0, 0, 0]), oracle.point(q, FORE, [0, -P.fore_length, 0])
+        t = np.clip(np.dot(centre - start_, end - start_) / np.dot(end - start_, end - start_), 0.0, 1.0)
+        penetration = radius + P.radius - np.linalg.norm(centre - (start_ + t * (end - start_)))
+        assert row[4] / penetration == pytest.approx(k_o, rel=0.01)
