@@ -73,10 +73,10 @@ class Environment:
         for model in self.models:
             for j, (normal, offset, velocity) in enumerate(model.half_spaces(t_s, self.reaction)):
                 at = self._half_space_base + (model.first_half_space + j) * _HALF_SPACE_FIELDS
-                inputs[at:at + _HALF_SPACE_FIELDS] = [*normal, offset, *velocity, model.stiffness, model.damping]
+                inputs[at:at + _HALF_SPACE_FIELDS] = [*normal, offset, *velocity, *model.surface]
             for j, (centre, radius, velocity) in enumerate(model.spheres(t_s, self.reaction)):
                 at = self._sphere_base + (model.first_sphere + j) * _SPHERE_FIELDS
-                inputs[at:at + _SPHERE_FIELDS] = [*centre, radius, *velocity, model.stiffness, model.damping]
+                inputs[at:at + _SPHERE_FIELDS] = [*centre, radius, *velocity, *model.surface]
 
     def _write_pulse(self, site: int, t_s: float, inputs) -> None:
         pulses, at = self.pulses[site], site * _PULSE_FIELDS

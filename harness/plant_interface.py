@@ -10,8 +10,8 @@ XYZ = ("x", "y", "z")
 SITE_OUTPUTS = ("contact", *(f"{q}_{a}" for q in ("ref", "force", "point", "impulse") for a in XYZ))
 UNOBSERVABLE = tuple(f"unobservable_{a}" for a in XYZ)
 PULSE_INPUTS = ("onset", "duration", "peak", "dir_x", "dir_y", "dir_z", "shape")
-HALF_SPACE_INPUTS = ("nx", "ny", "nz", "d", "vx", "vy", "vz", "stiffness", "damping")
-SPHERE_INPUTS = ("cx", "cy", "cz", "radius", "vx", "vy", "vz", "stiffness", "damping")
+HALF_SPACE_INPUTS = ("nx", "ny", "nz", "d", "vx", "vy", "vz", "stiffness", "damping", "stiffening")
+SPHERE_INPUTS = ("cx", "cy", "cz", "radius", "vx", "vy", "vz", "stiffness", "damping", "stiffening")
 
 
 class InterfaceError(ValueError):

@@ -279,3 +279,25 @@ def test_pushing_a_material_gives_its_stiffness_and_the_series_stiffness_with_th
         t = np.clip(np.dot(centre - start_, end - start_) / np.dot(end - start_, end - start_), 0.0, 1.0)
         penetration = radius + P.radius - np.linalg.norm(centre - (start_ + t * (end - start_)))
         assert row[4] / penetration == pytest.approx(k_o, rel=0.01)
+
+
+def test_a_sponge_stiffens_as_it_is_pressed(arm):
+    """MODELS.md §4c's sponge option: F = k_o delta (1 + (delta / 5 mm)^2), the arm at rest against the ball."""
+    stiffness, radius, depth = 282.0, 0.04, 0.004
+    centre = np.array([0.45, P.radius + radius - depth, 0.0])
+    inputs = {"sphere_2_cx": centre[0], "sphere_2_cy": centre[1], "sphere_2_cz": centre[2], "sphere_2_radius": radius,
+              "sphere_2_stiffness": stiffness, "sphere_2_damping": 0.2, "sphere_2_stiffening": 0.005}
+    rows = run(arm, {}, inputs, steps=0, names=["sphere_2_force"])
+    assert rows[0, 0] == pytest.approx(stiffness * depth * (1 + (depth / 0.005) ** 2), rel=1e-12)
+
+
+def test_a_plan_object_of_the_nonlinear_sponge_fills_the_slot_with_its_stiffening():
+    from harness.environment import obstacle_models
+    from harness.plan.loader import load_plan_data
+
+    plan = {"plan": {"name": "sponge", "plant": "tendril", "duration": 0.01},
+            "obstacle": [{"kind": "sphere", "center": [0.0, 0.0, 1.0], "radius": 0.1, "material": "sponge_nonlinear"},
+                         {"kind": "sphere", "center": [0.0, 0.3, 1.0], "radius": 0.1, "material": "sponge"}],
+            "operator": {"goal": "hold", "theta": [0.0, 0.0]}}
+    models = obstacle_models(load_plan_data(plan, "sponge.toml").plan)
+    assert [m.surface for m in models] == [(282.0, 0.2, 0.005), (282.0, 0.2, 0.0)]

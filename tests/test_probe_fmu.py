@@ -69,11 +69,11 @@ def test_exposes_the_rig_facing_interface(probe):
                      "pulse_1_peak": ("input", "N"), "pulse_1_shape": ("input", None)})
     for k in (1, 2):
         for f, unit in [("nx", None), ("ny", None), ("nz", None), ("d", "m"), ("vx", "m/s"), ("vy", "m/s"),
-                        ("vz", "m/s"), ("stiffness", "N/m"), ("damping", "s/m")]:
+                        ("vz", "m/s"), ("stiffness", "N/m"), ("damping", "s/m"), ("stiffening", "m")]:
             expected[f"obstacle_{k}_{f}"] = ("input", unit)
         expected[f"obstacle_{k}_force"] = ("output", "N")
     for f, unit in [("cx", "m"), ("cy", "m"), ("cz", "m"), ("radius", "m"), ("vx", "m/s"), ("vy", "m/s"),
-                    ("vz", "m/s"), ("stiffness", "N/m"), ("damping", "s/m")]:
+                    ("vz", "m/s"), ("stiffness", "N/m"), ("damping", "s/m"), ("stiffening", "m")]:
         expected[f"sphere_1_{f}"] = ("input", unit)
     expected["sphere_1_force"] = ("output", "N")
     assert {n: (variables[n].causality, variables[n].unit) for n in expected if n in variables} == expected

@@ -19,7 +19,9 @@
     X(obstacle_##k##_vy, INPUT, CONTINUOUS, "m/s", 0.0, "obstacle " #k " plane velocity, y") \
     X(obstacle_##k##_vz, INPUT, CONTINUOUS, "m/s", 0.0, "obstacle " #k " plane velocity, z") \
     X(obstacle_##k##_stiffness, INPUT, CONTINUOUS, "N/m", 2000.0, "obstacle " #k " Hunt-Crossley stiffness k_c") \
-    X(obstacle_##k##_damping, INPUT, CONTINUOUS, "s/m", 0.3, "obstacle " #k " Hunt-Crossley damping alpha_HC")
+    X(obstacle_##k##_damping, INPUT, CONTINUOUS, "s/m", 0.3, "obstacle " #k " Hunt-Crossley damping alpha_HC") \
+    X(obstacle_##k##_stiffening, INPUT, CONTINUOUS, "m", 0.0, \
+      "obstacle " #k " stiffening depth: k_c delta^n (1 + (delta/depth)^2), a sponge's (0 = none)")
 
 /* Sphere slot k: {|x - c| < r} whose centre moves with velocity v; r = 0 leaves the slot unused. */
 #define SPHERE_VARIABLES(X, k) \
@@ -31,7 +33,8 @@
     X(sphere_##k##_vy, INPUT, CONTINUOUS, "m/s", 0.0, "sphere " #k " centre velocity, y") \
     X(sphere_##k##_vz, INPUT, CONTINUOUS, "m/s", 0.0, "sphere " #k " centre velocity, z") \
     X(sphere_##k##_stiffness, INPUT, CONTINUOUS, "N/m", 2000.0, "sphere " #k " Hunt-Crossley stiffness k_c") \
-    X(sphere_##k##_damping, INPUT, CONTINUOUS, "s/m", 0.3, "sphere " #k " Hunt-Crossley damping alpha_HC")
+    X(sphere_##k##_damping, INPUT, CONTINUOUS, "s/m", 0.3, "sphere " #k " Hunt-Crossley damping alpha_HC") \
+    X(sphere_##k##_stiffening, INPUT, CONTINUOUS, "m", 0.0, "sphere " #k " stiffening depth (0 = none)")
 
 /* The scripted force pulse at contact site j. */
 #define PULSE_VARIABLES(X, j) \
@@ -93,10 +96,11 @@
     RANGE(pulse_##j##_duration, 0.0, INFINITY) RANGE(pulse_##j##_peak, 0.0, MODEL_MAX_PULSE_PEAK) \
     RANGE(pulse_##j##_shape, 0.0, 1.0)
 #define OBSTACLE_RANGES(RANGE, k) \
-    RANGE(obstacle_##k##_stiffness, 0.0, MODEL_MAX_CONTACT_STIFFNESS) RANGE(obstacle_##k##_damping, 0.0, INFINITY)
+    RANGE(obstacle_##k##_stiffness, 0.0, MODEL_MAX_CONTACT_STIFFNESS) RANGE(obstacle_##k##_damping, 0.0, INFINITY) \
+    RANGE(obstacle_##k##_stiffening, 0.0, INFINITY)
 #define SPHERE_RANGES(RANGE, k) \
     RANGE(sphere_##k##_radius, 0.0, INFINITY) RANGE(sphere_##k##_stiffness, 0.0, MODEL_MAX_CONTACT_STIFFNESS) \
-    RANGE(sphere_##k##_damping, 0.0, INFINITY)
+    RANGE(sphere_##k##_damping, 0.0, INFINITY) RANGE(sphere_##k##_stiffening, 0.0, INFINITY)
 #define OBSTACLE_SLOT_RANGES(RANGE) \
     RIG_REPEAT(N_OBSTACLES, OBSTACLE_RANGES, RANGE) RIG_REPEAT(N_SPHERES, SPHERE_RANGES, RANGE)
 /* The shared contact law's parameter ranges. */

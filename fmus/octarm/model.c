@@ -17,9 +17,9 @@
 #define EQUILIBRIUM_ITERATIONS 60
 
 /* The model indexes these groups as VR_<first> + i: the table must keep them contiguous and in order. */
-_Static_assert(VR_obstacle_2_nx - VR_obstacle_1_nx == HALF_SPACE_FIELDS && VR_obstacle_1_damping - VR_obstacle_1_nx ==
+_Static_assert(VR_obstacle_2_nx - VR_obstacle_1_nx == HALF_SPACE_FIELDS && VR_obstacle_1_stiffening - VR_obstacle_1_nx ==
                HALF_SPACE_FIELDS - 1, "obstacle inputs must be contiguous, in half_space_from_inputs' order");
-_Static_assert(VR_sphere_2_cx - VR_sphere_1_cx == SPHERE_FIELDS && VR_sphere_1_damping - VR_sphere_1_cx ==
+_Static_assert(VR_sphere_2_cx - VR_sphere_1_cx == SPHERE_FIELDS && VR_sphere_1_stiffening - VR_sphere_1_cx ==
                SPHERE_FIELDS - 1, "sphere inputs must be contiguous, in sphere_from_inputs' order");
 _Static_assert(VR_friction_v_eps - VR_contact_exponent == CONTACT_LAW_FIELDS - 1, "contact law parameters contiguous");
 _Static_assert(VR_m_3 - VR_m_1 == 2 && VR_R_3 - VR_R_1 == 2 && VR_n_par_3 - VR_n_par_1 == 2,

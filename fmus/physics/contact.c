@@ -32,6 +32,7 @@ int half_space_from_inputs(const double *fields, HalfSpace *plane) {
     plane->offset = fields[3];
     plane->stiffness = fields[7];
     plane->damping = fields[8];
+    plane->stiffening = fields[9];
     return 1;
 }
 
@@ -44,6 +45,7 @@ int sphere_from_inputs(const double *fields, Sphere *sphere) {
     sphere->radius = fields[3];
     sphere->stiffness = fields[7];
     sphere->damping = fields[8];
+    sphere->stiffening = fields[9];
     return 1;
 }
 
@@ -52,7 +54,7 @@ typedef struct {
     double penetration;
     double normal[3];
     const double *surface_velocity;
-    double stiffness, damping;
+    double stiffness, damping, stiffening;
 } Contact;
 
 static void add_friction(const Contact *contact, const ContactLaw *law, double normal_force,
@@ -67,7 +69,8 @@ static void add_friction(const Contact *contact, const ContactLaw *law, double n
     for (int i = 0; i < 3; i++) force[i] -= magnitude * tangential[i] / slip;
 }
 
-/* F_n = max(0, k_c delta^n (1 + 1.5 alpha delta_dot)), delta_dot = -n.(v - v_obstacle); plus friction. */
+/* F_n = max(0, k_c delta^n (1 + (delta/delta_s)^2) (1 + 1.5 alpha delta_dot)), delta_dot = -n.(v - v_obstacle)
+ * (the stiffening factor only when delta_s > 0: MODELS.md §4c's sponge); plus friction. */
 static double contact_force(const Contact *contact, const ContactLaw *law, const double velocity[3],
                             double force[3]) {
     double relative[3];
@@ -75,6 +78,10 @@ static double contact_force(const Contact *contact, const ContactLaw *law, const
     double penetration_rate = dot3(contact->normal, relative);
     double delta = contact->penetration;
     double elastic = contact->stiffness * (law->exponent == 1.0 ? delta : pow(delta, law->exponent));
+    if (contact->stiffening > 0.0) {
+        double ratio = delta / contact->stiffening;
+        elastic *= 1.0 + ratio * ratio;
+    }
     double normal_force = elastic * (1.0 + 1.5 * contact->damping * penetration_rate);
     if (normal_force <= 0.0) return 0.0;
     for (int i = 0; i < 3; i++) force[i] += normal_force * contact->normal[i];
@@ -88,7 +95,7 @@ double half_space_force(const HalfSpace *plane, const ContactLaw *law, double el
     double penetration = offset - dot3(plane->normal, position);
     if (penetration <= 0.0) return 0.0;
     Contact contact = {penetration, {plane->normal[0], plane->normal[1], plane->normal[2]}, plane->velocity,
-                       plane->stiffness, plane->damping};
+                       plane->stiffness, plane->damping, plane->stiffening};
     return contact_force(&contact, law, velocity, force);
 }
 
@@ -99,7 +106,8 @@ double sphere_force(const Sphere *sphere, const ContactLaw *law, double elapsed,
     double distance = sqrt(dot3(offset, offset));
     double penetration = sphere->radius - distance;
     if (penetration <= 0.0) return 0.0;
-    Contact contact = {penetration, {0.0, 0.0, 1.0}, sphere->velocity, sphere->stiffness, sphere->damping};
+    Contact contact = {penetration, {0.0, 0.0, 1.0}, sphere->velocity, sphere->stiffness, sphere->damping,
+                       sphere->stiffening};
     /* At the centre the normal is undefined: a fixed unit vector (+z, arbitrary) keeps the force finite and
      * pushes the point out. Elsewhere the radial direction (distance > 0, so the division is finite). */
     if (distance > 0.0) {

@@ -11,6 +11,7 @@ typedef struct {
     double velocity[3];   /* plane velocity (translation) */
     double stiffness;     /* k_c [N/m^n] */
     double damping;       /* alpha_HC [s/m] */
+    double stiffening;    /* delta_s [m]: k_c delta^n (1 + (delta/delta_s)^2), a sponge's; 0 = none */
 } HalfSpace;
 
 typedef struct {
@@ -19,6 +20,7 @@ typedef struct {
     double velocity[3];   /* centre velocity (translation, no spin) */
     double stiffness;     /* k_c [N/m^n] */
     double damping;       /* alpha_HC [s/m] */
+    double stiffening;    /* delta_s [m], as for a half-space */
 } Sphere;
 
 typedef struct {
@@ -36,14 +38,14 @@ typedef struct {
 int contact_law_from_parameters(const double *fields, ContactLaw *law, char *why, size_t why_size);
 
 /* Number of inputs per obstacle slot, in the FMU's input layout (see the *_from_inputs functions). */
-#define HALF_SPACE_FIELDS 9
-#define SPHERE_FIELDS 9
+#define HALF_SPACE_FIELDS 10
+#define SPHERE_FIELDS 10
 
-/* fields: nx, ny, nz, d, vx, vy, vz, stiffness, damping. A possibly unnormalised normal is normalised;
+/* fields: nx, ny, nz, d, vx, vy, vz, stiffness, damping, stiffening. A possibly unnormalised normal is normalised;
  * returns 0 (inactive) for a zero normal. */
 int half_space_from_inputs(const double *fields, HalfSpace *plane);
 
-/* fields: cx, cy, cz, radius, vx, vy, vz, stiffness, damping. Returns 0 (inactive) unless radius > 0. */
+/* fields: cx, cy, cz, radius, vx, vy, vz, stiffness, damping, stiffening. Returns 0 (inactive) unless radius > 0. */
 int sphere_from_inputs(const double *fields, Sphere *sphere);
 
 /* Force of the obstacle on a point at `position` moving at `velocity`, `elapsed` seconds after the obstacle's

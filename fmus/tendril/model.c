@@ -16,10 +16,10 @@
 #define N_TENDONS 3
 
 /* The model indexes these groups as VR_<first> + i: the table must keep them contiguous and in order. */
-_Static_assert(VR_obstacle_2_nx - VR_obstacle_1_nx == HALF_SPACE_FIELDS && VR_obstacle_1_damping - VR_obstacle_1_nx ==
+_Static_assert(VR_obstacle_2_nx - VR_obstacle_1_nx == HALF_SPACE_FIELDS && VR_obstacle_1_stiffening - VR_obstacle_1_nx ==
                HALF_SPACE_FIELDS - 1, "obstacle inputs must be contiguous, in half_space_from_inputs' order");
 _Static_assert(VR_sphere_2_cx - VR_sphere_1_cx == SPHERE_FIELDS && VR_sphere_1_radius - VR_sphere_1_cx == 3 &&
-               VR_sphere_1_damping - VR_sphere_1_cx == SPHERE_FIELDS - 1,
+               VR_sphere_1_stiffening - VR_sphere_1_cx == SPHERE_FIELDS - 1,
                "sphere inputs must be contiguous, in sphere_from_inputs' order");
 _Static_assert(VR_friction_v_eps - VR_contact_exponent == CONTACT_LAW_FIELDS - 1, "contact law parameters contiguous");
 _Static_assert(VR_u_cmd_3 - VR_u_cmd_1 == 2 && VR_T_cmd_3 - VR_T_cmd_1 == 2, "commands must be contiguous");

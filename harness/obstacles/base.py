@@ -58,9 +58,14 @@ class ObstacleModel:
     def __init__(self, spec, step_s: float):
         self.spec = spec
         self.step_s = step_s
-        self.stiffness, self.damping = spec.stiffness, spec.damping
+        self.stiffness, self.damping, self.stiffening = spec.stiffness, spec.damping, spec.stiffening
         self.first_half_space = 0             # its slots, assigned by the environment
         self.first_sphere = 0
+
+    @property
+    def surface(self) -> tuple[float, float, float]:
+        """Its slots' surface inputs, in the FMU's order: stiffness, damping, stiffening."""
+        return self.stiffness, self.damping, self.stiffening
 
     @classmethod
     def needs(cls, spec) -> SlotNeeds:

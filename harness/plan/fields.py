@@ -60,7 +60,8 @@ DEFAULT_STIFFNESS, DEFAULT_DAMPING = 2000.0, 0.3       # MODELS.md §4a tip cont
 
 @functools.lru_cache(maxsize=1)
 def materials() -> dict[str, dict[str, float]]:
-    """Object materials by name (fixtures/materials.toml): their Hunt-Crossley stiffness and damping."""
+    """Object materials by name (fixtures/materials.toml): their Hunt-Crossley stiffness and damping, and a sponge's
+    stiffening depth."""
     return tomllib.loads(MATERIALS_FILE.read_text())
 
 
@@ -68,9 +69,11 @@ class ContactSurface(Strict):
     """What every obstacle's surface has: its Hunt-Crossley constants, given directly or by naming a material."""
 
     material: str | None = Field(None, description="an object material of fixtures/materials.toml, instead of "
-                                                   "stiffness and damping")
+                                                   "stiffness, damping and stiffening")
     stiffness: float = Field(DEFAULT_STIFFNESS, gt=0.0, description="Hunt-Crossley k_c [N/m]")
     damping: float = Field(DEFAULT_DAMPING, ge=0.0, description="Hunt-Crossley alpha_HC [s/m]")
+    stiffening: float = Field(0.0, ge=0.0, description="depth [m] at which a sponge's force k_c delta (1 + "
+                                                       "(delta/depth)^2) has doubled (MODELS.md §4c); 0 = linear")
 
     @model_validator(mode="before")
     @classmethod
@@ -81,7 +84,7 @@ class ContactSurface(Strict):
         table = materials()
         if name not in table:
             raise ValueError(f"material {name!r} is not one of {', '.join(table)}")
-        given = [key for key in ("stiffness", "damping") if key in data]
+        given = [key for key in ("stiffness", "damping", "stiffening") if key in data]
         if given:
             raise ValueError(f"give material or {' and '.join(given)}, not both")
         return {**data, **table[name]}

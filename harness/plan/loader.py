@@ -240,7 +240,7 @@ def _check_input_ranges(plan: Plan, robot: Robot, variables: dict, fmu: str, fai
         named = getattr(model.spec, "material", None) is not None
         for prefix, used in (("obstacle", needs.half_spaces), ("sphere", needs.spheres)):
             if used:
-                for field in ("stiffness", "damping"):
+                for field in ("stiffness", "damping", "stiffening"):
                     _within(variables[f"{prefix}_1_{field}"], getattr(model, field),
                             f"{key}.{'material' if named else field}", fmu, fail)
 

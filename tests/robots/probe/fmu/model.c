@@ -8,7 +8,7 @@
 #include "site.h"
 
 /* The model indexes these groups as VR_<first> + i: the table must keep them contiguous and in order. */
-_Static_assert(VR_obstacle_2_nx - VR_obstacle_1_nx == HALF_SPACE_FIELDS && VR_sphere_1_damping - VR_sphere_1_cx ==
+_Static_assert(VR_obstacle_2_nx - VR_obstacle_1_nx == HALF_SPACE_FIELDS && VR_sphere_1_stiffening - VR_sphere_1_cx ==
                SPHERE_FIELDS - 1, "obstacle inputs contiguous, in contact.h's order");
 _Static_assert(VR_friction_v_eps - VR_contact_exponent == CONTACT_LAW_FIELDS - 1, "contact law parameters contiguous");
 _Static_assert(VR_pulse_1_shape - VR_pulse_1_onset == PULSE_FIELDS - 1, "pulse inputs contiguous, in pulse.h's order");
