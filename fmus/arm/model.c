@@ -193,11 +193,11 @@ static void press_skin(const ModelData *data, const ArmPose *pose, const double 
     skin_add_contact(&data->skin, atan2(local[2], local[0]), -local[1], normal_force, pose->taxels);
 }
 
-/* A force on the link at `point`: into its total, its J^T F, its largest part, the skin if it is the forearm. */
-static void apply_force(const ModelData *data, ArmPose *pose, int link, const double point[3], const double force[3],
-                        double normal_force, LinkLoads *loads) {
-    double jacobian[3][SERIAL_MAX_JOINTS];
-    serial_point_jacobian(&data->chain, &pose->frames, data->link_body[link], point, jacobian);
+/* A force on the link at `point` (whose Jacobian is `jacobian`): into its total, its J^T F, its largest part, the
+ * skin if it is the forearm. */
+static void apply_force(const ModelData *data, ArmPose *pose, int link, const double point[3],
+                        const double jacobian[3][SERIAL_MAX_JOINTS], const double force[3], double normal_force,
+                        LinkLoads *loads) {
     for (int i = 0; i < N_JOINTS; i++) {
         loads->generalized[i] += jacobian[0][i] * force[0] + jacobian[1][i] * force[1] + jacobian[2][i] * force[2];
     }
@@ -211,11 +211,8 @@ static void apply_force(const ModelData *data, ArmPose *pose, int link, const do
     if (link == FOREARM) press_skin(data, pose, point, normal_force);
 }
 
-/* The velocity of the link's material point at `point`: J q_dot. */
-static void point_velocity(const ModelData *data, const ArmPose *pose, int link, const double point[3],
-                           double velocity[3]) {
-    double jacobian[3][SERIAL_MAX_JOINTS];
-    serial_point_jacobian(&data->chain, &pose->frames, data->link_body[link], point, jacobian);
+/* The velocity J q_dot of the link's material point whose Jacobian is `jacobian`. */
+static void point_velocity(const ArmPose *pose, const double jacobian[3][SERIAL_MAX_JOINTS], double velocity[3]) {
     for (int r = 0; r < 3; r++) {
         velocity[r] = 0.0;
         for (int i = 0; i < N_JOINTS; i++) velocity[r] += jacobian[r][i] * pose->q_dot[i];
@@ -226,24 +223,27 @@ static void obstacle_loads(const ModelData *data, const double *v, double elapse
                            LinkLoads *loads) {
     LinkSurface surface;
     link_surface(data, pose, link, &surface);
+    int body = data->link_body[link];
     for (int k = 0; k < SLOTS; k++) {
         double point[3], velocity[3], force[3] = {0.0, 0.0, 0.0}, along, normal_force = 0.0;
-        if (k < N_OBSTACLES) {
-            HalfSpace plane;
+        double jacobian[3][SERIAL_MAX_JOINTS];
+        HalfSpace plane;
+        Sphere sphere;
+        int is_plane = k < N_OBSTACLES;
+        if (is_plane) {
             if (!half_space_from_inputs(&v[VR_obstacle_1_nx + k * HALF_SPACE_FIELDS], &plane)) continue;
             surface_point_facing_plane(&surface, &plane, point, &along);
-            point_velocity(data, pose, link, point, velocity);
-            normal_force = half_space_force(&plane, &data->contact_law, elapsed, point, velocity, force);
         } else {
-            Sphere sphere;
             if (!sphere_from_inputs(&v[VR_sphere_1_cx + (k - N_OBSTACLES) * SPHERE_FIELDS], &sphere)) continue;
             surface_point_facing_sphere(&surface, &sphere, elapsed, point, &along);
-            point_velocity(data, pose, link, point, velocity);
-            normal_force = sphere_force(&sphere, &data->contact_law, elapsed, point, velocity, force);
         }
+        serial_point_jacobian(&data->chain, &pose->frames, body, point, jacobian);
+        point_velocity(pose, (const double (*)[SERIAL_MAX_JOINTS])jacobian, velocity);
+        normal_force = is_plane ? half_space_force(&plane, &data->contact_law, elapsed, point, velocity, force)
+                                : sphere_force(&sphere, &data->contact_law, elapsed, point, velocity, force);
         if (!(normal_force > 0.0)) continue;
         pose->slot_forces[k] += normal_force;
-        apply_force(data, pose, link, point, force, normal_force, loads);
+        apply_force(data, pose, link, point, (const double (*)[SERIAL_MAX_JOINTS])jacobian, force, normal_force, loads);
     }
 }
 
@@ -266,7 +266,9 @@ static void pulse_loads(const ModelData *data, const double *v, double t, ArmPos
     if (force[0] == 0.0 && force[1] == 0.0 && force[2] == 0.0) return;
     pulse_point(data, v, pose, link, point, outward);
     double pressing = -(force[0] * outward[0] + force[1] * outward[1] + force[2] * outward[2]);
-    apply_force(data, pose, link, point, force, pressing, loads);
+    double jacobian[3][SERIAL_MAX_JOINTS];
+    serial_point_jacobian(&data->chain, &pose->frames, data->link_body[link], point, jacobian);
+    apply_force(data, pose, link, point, (const double (*)[SERIAL_MAX_JOINTS])jacobian, force, pressing, loads);
 }
 
 /* Every external load at t on both links; `pulse_inside` per link. */
