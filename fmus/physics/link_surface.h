@@ -10,9 +10,9 @@ typedef struct {
     double radius;            /* h [m] */
 } LinkSurface;
 
-/* The surface point deepest into the half-space at `elapsed` (the plane moved by its velocity), and where along
- * the axis it lies (0 at start, 1 at end): the axis end nearer the plane, the segment's midpoint when the axis is
- * parallel to the plane (a line contact, taken at its middle). */
+/* The surface point deepest into the half-space, and where along the axis it lies (0 at start, 1 at end): the axis
+ * end nearer the plane, the segment's midpoint when the axis is parallel to the plane (a line contact, taken at its
+ * middle). The plane's motion shifts every point alike, so the answer needs no time. */
 void surface_point_facing_plane(const LinkSurface *surface, const HalfSpace *plane, double point[3], double *along);
 
 /* The surface point nearest the sphere's centre at `elapsed`: the axis point nearest the centre, moved by h
