@@ -3,6 +3,7 @@ other stream alone; the Tendril's sensor file carries the MODELS.md defaults."""
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -134,3 +135,55 @@ def test_tendril_sensor_file_has_the_models_defaults():
     for i in (1, 2, 3):
         assert tendril.channels[f"dL_{i}"].settings["resolution"] == 25e-6
         assert tendril.channels[f"T_{i}"].settings["noise"] == 0.05
+
+
+def test_a_group_stands_for_like_channels_each_with_its_own_noise(tmp_path):
+    path = tmp_path / "skin.toml"
+    path.write_text('robot = "x"\n[channel.tau_1]\nunit = "N.m"\nnoise = 0.01\n'
+                    '[group.taxels]\nchannels = "taxel_{}"\nindices = [1, 60]\nunit = "N"\nnoise = 0.02\n'
+                    'range = [0.0, 10.0]\nresolution = 0.0392\n')
+    loaded = load_sensor_spec("x", path)
+    assert list(loaded.channels) == ["tau_1"] + [f"taxel_{k}" for k in range(1, 61)]
+    assert all(loaded.channels[f"taxel_{k}"].settings == {"unit": "N", "noise": 0.02, "range": [0.0, 10.0],
+                                                          "resolution": 0.0392} for k in range(1, 61))
+    assert loaded.channels["taxel_7"].source == "taxel_7"
+    chain = SensorChain(loaded, seed=4)
+    out = [0.0] * 61
+    samples = []
+    for n in range(200):
+        chain.sample(n * 1_000_000, [0.0] + [5.0] * 60, out)
+        samples.append(list(out[1:]))
+    samples = np.array(samples)
+    assert np.all(np.abs(samples - 5.0) < 0.2)
+    assert not np.array_equal(samples[:, 0], samples[:, 1])          # each channel its own stream
+
+
+@pytest.mark.parametrize("group, message", [
+    ('channels = "taxel"\nindices = [1, 3]', "one {} for the index"),
+    ('channels = "taxel_{}"\nindices = [3, 1]', "indices must be [first, last]"),
+    ('channels = "taxel_{}"\nindices = [1]', "indices must be [first, last]"),
+    ('channels = "tau_{}"\nindices = [1, 2]', "tau_1 is also a channel of its own"),
+    ('channels = "taxel_{}"\nindices = [1, 2]\ngain = 3.0', "group.g: unknown key(s) gain"),
+])
+def test_a_bad_group_names_the_file_and_the_group(tmp_path, group, message):
+    path = tmp_path / "skin.toml"
+    path.write_text(f'robot = "x"\n[channel.tau_1]\nunit = "N.m"\n[group.g]\n{group}\n')
+    with pytest.raises(SensorSpecError, match=re.escape(message)) as error:
+        load_sensor_spec("x", path)
+    assert str(error.value).startswith(str(path))
+
+
+def test_the_arm_sensor_file_has_paper_2s_torque_sensors_and_an_8_bit_skin():
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "fixtures" / "sensors" / "arm.toml"
+    arm = load_sensor_spec("arm", path)
+    assert len(arm.channels) == 4 + 4 + 60
+    for i, (full_scale, lsb) in enumerate(zip((12.5, 10.5, 4.5, 4.5), (10.77e-3, 9.02e-3, 4.31e-3, 4.31e-3)), 1):
+        settings = arm.channels[f"tau_J_{i}"].settings
+        assert settings["range"] == [-full_scale, full_scale] and settings["resolution"] == lsb
+        assert settings["noise"] == pytest.approx(lsb / 2) and settings["nonlinearity"] == 0.025
+        assert settings["full_scale"] == full_scale
+        assert arm.channels[f"theta_{i}"].settings["resolution"] == pytest.approx(2 * math.pi / 2 ** 17)
+    taxel = arm.channels["taxel_60"].settings
+    assert taxel["range"][1] / taxel["resolution"] == pytest.approx(255.0)       # 8 bits

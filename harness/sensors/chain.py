@@ -13,6 +13,7 @@ from harness.fixture_files import read_toml
 from harness.sensors.kinds import SENSOR_KINDS, Quantiser, SensorElement, SensorSpecError
 
 SPEC_KEYS = {"unit", "range", "resolution", "noise", "nonlinearity", "full_scale", "source"}
+GROUP_KEYS = {"channels", "indices"}       # a [group.<name>]: like channels, besides the SPEC_KEYS they share
 
 
 @dataclass(frozen=True)
@@ -36,18 +37,47 @@ class SensorSpec:
 
 
 def load_sensor_spec(robot: str, path: str | Path) -> SensorSpec:
-    """The sensor specification of `robot` (its description names the file)."""
+    """The sensor specification of `robot` (its description names the file): its [channel.<output>] tables, and its
+    [group.<name>] tables, each standing for like channels `channels` (a name with {} for the index; `source` may
+    have one too) for every index in `indices` = [first, last]."""
     path = Path(path)
     data = read_toml(path, SensorSpecError, f"sensor specification for robot {robot!r}")
     channels = {}
     for name, settings in data.get("channel", {}).items():
-        unknown = set(settings) - SPEC_KEYS
-        if unknown:
-            raise SensorSpecError(f"{path}: channel.{name}: unknown key(s) {', '.join(sorted(unknown))}")
-        if not isinstance(settings.get("source", name), str):
-            raise SensorSpecError(f"{path}: channel.{name}: source must be the name of a plant output")
-        channels[name] = ChannelSpec(name, settings.get("unit", "1"), dict(settings))
+        channels[name] = _channel(path, f"channel.{name}", name, settings)
+    for group, settings in data.get("group", {}).items():
+        for name, member in _group_members(path, group, settings):
+            if name in channels:
+                raise SensorSpecError(f"{path}: group.{group}: {name} is also a channel of its own")
+            channels[name] = _channel(path, f"group.{group}", name, member)
     return SensorSpec(robot, channels, str(path))
+
+
+def _channel(path: Path, where: str, name: str, settings: Mapping[str, Any]) -> ChannelSpec:
+    unknown = set(settings) - SPEC_KEYS
+    if unknown:
+        raise SensorSpecError(f"{path}: {where}: unknown key(s) {', '.join(sorted(unknown))}")
+    if not isinstance(settings.get("source", name), str):
+        raise SensorSpecError(f"{path}: {where}: source must be the name of a plant output")
+    return ChannelSpec(name, settings.get("unit", "1"), dict(settings))
+
+
+def _group_members(path: Path, group: str, settings: Mapping[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    where = f"{path}: group.{group}"
+    template, indices = settings.get("channels"), settings.get("indices")
+    if not isinstance(template, str) or template.count("{}") != 1:
+        raise SensorSpecError(f"{where}: channels must be a channel name with one {{}} for the index")
+    if (not isinstance(indices, list) or len(indices) != 2 or not all(type(i) is int for i in indices)
+            or indices[0] > indices[1]):
+        raise SensorSpecError(f"{where}: indices must be [first, last], two integers with first <= last")
+    shared = {key: value for key, value in settings.items() if key not in GROUP_KEYS}
+    members = []
+    for index in range(indices[0], indices[1] + 1):
+        member = dict(shared)
+        if isinstance(member.get("source"), str):
+            member["source"] = member["source"].replace("{}", str(index))
+        members.append((template.replace("{}", str(index)), member))
+    return members
 
 
 def _spec_elements(channel: ChannelSpec, seed: int) -> list[SensorElement]:
