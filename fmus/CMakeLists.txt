@@ -8,6 +8,6 @@ include(cmake/AddFmu.cmake)
 add_fmu(${CMAKE_CURRENT_SOURCE_DIR}/tendril IDENTIFIER Tendril
         SOURCES model.c HEADERS model_config.h PHYSICS cc_section contact pulse site)
 add_fmu(${CMAKE_CURRENT_SOURCE_DIR}/octarm IDENTIFIER OctArm
-        SOURCES model.c HEADERS model_config.h PHYSICS cc_section cc_chain contact pulse site)
+        SOURCES model.c HEADERS model_config.h PHYSICS cc_section cc_chain linear_solve contact pulse site)
 add_fmu(${CMAKE_CURRENT_SOURCE_DIR}/arm IDENTIFIER Arm
-        SOURCES model.c HEADERS model_config.h PHYSICS serial_chain link_surface skin contact pulse site)
+        SOURCES model.c HEADERS model_config.h PHYSICS serial_chain linear_solve link_surface skin contact pulse site)

@@ -14,6 +14,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import arm_oracle as oracle  # noqa: E402
 from harness.plant import Plant, find_fmu  # noqa: E402
+from plant_rows import plant_rows  # noqa: E402
 
 H = 1e-3
 P = oracle.Params()
@@ -38,17 +39,7 @@ def start(q) -> dict[str, float]:
 
 def run(path, params=None, inputs=None, steps=1, names=STATE, schedule=None):
     """Outputs after initialisation (row 0) and after each 1 ms step; schedule(n) gives inputs set before step n."""
-    with Plant(path) as plant:
-        plant.set_parameters(dict(params or {}))
-        plant.set_inputs(dict(inputs or {}))
-        plant.initialize(0.0)
-        rows = [[plant.get(name) for name in names]]
-        for n in range(steps):
-            if schedule:
-                plant.set_inputs(schedule(n))
-            plant.do_step(n * H, H)
-            rows.append([plant.get(name) for name in names])
-    return np.array(rows)
+    return plant_rows(path, params, inputs, steps, names, schedule, H)
 
 
 def external_torque(model, row) -> np.ndarray:

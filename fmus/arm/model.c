@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "contact.h"
+#include "linear_solve.h"
 #include "link_surface.h"
 #include "model_api.h"
 #include "pulse.h"
@@ -308,7 +309,7 @@ static void arm_accelerations(const ModelData *data, const double *v, double t, 
                           joint_parameter(v, i, FIELD_TAU_C) * tanh(rate / v[VR_coulomb_eps]);
         theta_dd[i] = braked(v, i) ? 0.0 : (v[VR_tau_m_1 + i] - friction - tau_j) / joint_parameter(v, i, FIELD_B_M);
     }
-    serial_solve_spd(N_JOINTS, mass, q_dd);
+    cholesky_solve(N_JOINTS, &mass[0][0], SERIAL_MAX_JOINTS, q_dd);
 }
 
 void model_derivatives(const ModelData *data, const double *v, double t, const double *x, double *dx) {

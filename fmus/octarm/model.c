@@ -8,6 +8,7 @@
 
 #include "cc_chain.h"
 #include "contact.h"
+#include "linear_solve.h"
 #include "model_api.h"
 #include "pulse.h"
 #include "site.h"
@@ -128,29 +129,6 @@ static void add_tip_masses(const ModelData *data, const ChainKinematics *chain, 
                 inertia[a][b] += data->mass[j] * sum;
             }
         }
-    }
-}
-
-/* Solve M x = rhs in place for the symmetric positive definite M (lower triangle given), by Cholesky. */
-static void cholesky_solve(int n, double inertia[N_DOF][N_DOF], double *rhs) {
-    for (int c = 0; c < n; c++) {
-        double diagonal = inertia[c][c];
-        for (int k = 0; k < c; k++) diagonal -= inertia[c][k] * inertia[c][k];
-        diagonal = sqrt(diagonal);
-        inertia[c][c] = diagonal;
-        for (int r = c + 1; r < n; r++) {
-            double sum = inertia[r][c];
-            for (int k = 0; k < c; k++) sum -= inertia[r][k] * inertia[c][k];
-            inertia[r][c] = sum / diagonal;
-        }
-    }
-    for (int r = 0; r < n; r++) {
-        for (int k = 0; k < r; k++) rhs[r] -= inertia[r][k] * rhs[k];
-        rhs[r] /= inertia[r][r];
-    }
-    for (int r = n - 1; r >= 0; r--) {
-        for (int k = r + 1; k < n; k++) rhs[r] -= inertia[k][r] * rhs[k];
-        rhs[r] /= inertia[r][r];
     }
 }
 
@@ -346,7 +324,7 @@ void model_derivatives(const ModelData *data, const double *v, double t, const d
     add_tip_masses(data, &chain, gravity, (const double (*)[3])forces, inertia, rhs);
     muscle_forces(data, v, q, q_dot, &x[X_PRESSURE], rhs, &dx[X_PRESSURE]);
     for (int a = 0; a < n; a++) rhs[a] -= (a % 3 == 0 ? v[VR_B_axial] : v[VR_B_bend]) * q_dot[a];
-    cholesky_solve(n, inertia, rhs);
+    cholesky_solve(n, &inertia[0][0], N_DOF, rhs);
     for (int a = 0; a < n; a++) {
         dx[X_Q + a] = q_dot[a];
         dx[X_Q_DOT + a] = rhs[a];

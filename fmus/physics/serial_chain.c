@@ -143,25 +143,3 @@ void serial_mass_matrix(const SerialChain *chain, const SerialFrames *frames,
         for (int i = 0; i < n; i++) mass[i][j] = column[i];
     }
 }
-
-void serial_solve_spd(int n, double matrix[SERIAL_MAX_JOINTS][SERIAL_MAX_JOINTS], double *rhs) {
-    for (int c = 0; c < n; c++) {
-        double diagonal = matrix[c][c];
-        for (int k = 0; k < c; k++) diagonal -= matrix[c][k] * matrix[c][k];
-        diagonal = sqrt(diagonal);
-        matrix[c][c] = diagonal;
-        for (int r = c + 1; r < n; r++) {
-            double sum = matrix[r][c];
-            for (int k = 0; k < c; k++) sum -= matrix[r][k] * matrix[c][k];
-            matrix[r][c] = sum / diagonal;
-        }
-    }
-    for (int r = 0; r < n; r++) {
-        for (int k = 0; k < r; k++) rhs[r] -= matrix[r][k] * rhs[k];
-        rhs[r] /= matrix[r][r];
-    }
-    for (int r = n - 1; r >= 0; r--) {
-        for (int k = r + 1; k < n; k++) rhs[r] -= matrix[k][r] * rhs[k];
-        rhs[r] /= matrix[r][r];
-    }
-}

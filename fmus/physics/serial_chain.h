@@ -48,7 +48,4 @@ void serial_inverse_dynamics(const SerialChain *chain, const SerialFrames *frame
 void serial_mass_matrix(const SerialChain *chain, const SerialFrames *frames,
                         double mass[SERIAL_MAX_JOINTS][SERIAL_MAX_JOINTS]);
 
-/* Solve M x = b in place for a symmetric positive definite M (n x n, destroyed), by Cholesky. */
-void serial_solve_spd(int n, double matrix[SERIAL_MAX_JOINTS][SERIAL_MAX_JOINTS], double *rhs);
-
 #endif
