@@ -280,12 +280,7 @@ void model_begin_step(ModelData *data, const double *v, double t, double *x) {
 }
 
 double model_begin_segment(ModelData *data, const double *v, double t0, double t1) {
-    double end = t1;
-    for (int j = 0; j < N_SECTIONS; j++) {
-        double pulse_end = pulse_segment_end(&v[VR_pulse_1_onset + j * PULSE_FIELDS], t0, t1, &data->pulse_on[j]);
-        if (pulse_end < end) end = pulse_end;
-    }
-    return end;
+    return pulses_segment_end(&v[VR_pulse_1_onset], N_SECTIONS, t0, t1, data->pulse_on);
 }
 
 /* Obstacles and pulses on every simulated section tip at t; `pulse_inside` per site; the slots' normal forces are

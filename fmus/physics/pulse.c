@@ -18,6 +18,15 @@ double pulse_segment_end(const double *pulse, double t0, double t1, int *inside)
     return segment_end;
 }
 
+double pulses_segment_end(const double *pulses, int count, double t0, double t1, int *inside) {
+    double end = t1;
+    for (int j = 0; j < count; j++) {
+        double pulse_end = pulse_segment_end(&pulses[j * PULSE_FIELDS], t0, t1, &inside[j]);
+        if (pulse_end < end) end = pulse_end;
+    }
+    return end;
+}
+
 int pulse_acts_before(const double *pulse, double t) {
     return pulse[DURATION] > 0.0 && t > pulse[ONSET] && t <= pulse[ONSET] + pulse[DURATION];
 }

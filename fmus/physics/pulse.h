@@ -10,6 +10,10 @@
  * lies within the pulse (for model_begin_segment). */
 double pulse_segment_end(const double *pulse, double t0, double t1, int *inside);
 
+/* The same for `count` pulses back to back from `pulses` (a model with a pulse per site): the first edge of any in
+ * (t0, t1], else t1; inside[j] for each. */
+double pulses_segment_end(const double *pulses, int count, double t0, double t1, int *inside);
+
 /* Whether the pulse acts just before t: how a step's end reports it (the end of the step's last segment). */
 int pulse_acts_before(const double *pulse, double t);
 
