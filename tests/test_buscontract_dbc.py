@@ -1,7 +1,7 @@
 """The Tendril DBC against the contract: priority order of ids, ranges and resolutions against MODELS.md,
 not-available values, units, cycle times, E2E protection and the main-bus load. The rules every contract keeps
 (bit fields, not-available values, SI units, send types, the detector table) run over every robot's DBCs; the
-OctArm's own checks are in test_octarm_contract.py."""
+OctArm's and the arm's own checks are in test_octarm_contract.py and test_arm_contract.py."""
 
 import math
 import re
@@ -16,7 +16,7 @@ from buscontract.frame_bits import bus_load, message_loads, worst_case_duration
 MAIN = load_database("tendril")
 DIAG = load_database("tendril", diag=True)
 ALL_MESSAGES = [*MAIN.messages, *DIAG.messages]
-CONTRACTS = ("tendril", "octarm")
+CONTRACTS = ("tendril", "octarm", "arm")
 EVERY_CONTRACT_MESSAGE = [(contract, message) for contract in CONTRACTS for diag in (False, True)
                           for message in load_database(contract, diag).messages]
 
@@ -67,7 +67,7 @@ EXPECTED_CLASS = {
 }
 ONE_KHZ = {"Sync", "MotorCommand", "TensionCommand", "TendonLengths", "TendonTensions", "Heartbeat"}
 DETECTOR_IDS = ["lw", "lp", "lvn_raw", "lvn", "dim", "mo", "torque", "torque_rate"]
-SI_UNITS = {"", "m", "N", "rad", "s", "N.m", "m/s", "Pa"}
+SI_UNITS = {"", "m", "N", "rad", "s", "N.m", "m/s", "Pa", "N/m", "N.m/s"}
 
 
 def all_signals():

@@ -16,7 +16,8 @@ import pytest
 
 from harness.cli import main
 
-PLANS = sorted((Path(__file__).resolve().parents[1] / "test_plans" / "tendril").glob("*.toml"))
+PLAN_DIR = Path(__file__).resolve().parents[1] / "test_plans"
+PLANS = sorted(PLAN_DIR.glob("tendril/*.toml")) + sorted(PLAN_DIR.glob("arm/*.toml"))   # the OctArm's take minutes
 
 
 COMPILED_PARTS = ("lockstep_bus", "sensor_chain", "sensor_publisher_sync", "traces")
@@ -115,6 +116,6 @@ def test_both_paths_give_the_same_run_with_sender_and_sensor_faults(tmp_path):
     assert np.isnan(np.asarray(compiled[1]["measured.dL_2"], dtype=float)).any(), "no dropout"
 
 
-@pytest.mark.parametrize("plan", PLANS, ids=[p.stem for p in PLANS])
+@pytest.mark.parametrize("plan", PLANS, ids=[f"{p.parent.name}/{p.stem}" for p in PLANS])
 def test_both_paths_give_the_same_run(plan, tmp_path):
     _both_ways(plan, tmp_path)

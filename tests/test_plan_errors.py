@@ -65,6 +65,13 @@ CASES = [
     ("unknown material", ("[dut]", '[[obstacle]]\nkind = "sphere"\ncenter = [0.0, 0.0, 1.0]\nradius = 0.1\nmaterial = "cheese"\n\n[dut]'), "obstacle[0]"),
     ("material and stiffness both", ("[dut]", '[[obstacle]]\nkind = "sphere"\ncenter = [0.0, 0.0, 1.0]\nradius = 0.1\nmaterial = "wood"\nstiffness = 10.0\n\n[dut]'),
      "obstacle[0]"),
+    ("a sphere placed twice", ("[dut]", '[[obstacle]]\nkind = "sphere"\ncenter = [0.0, 0.0, 1.0]\nradius = 0.1\npath = [[0.0, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.9]]\n\n[dut]'),
+     "obstacle[0]"),
+    ("a sphere placed nowhere", ("[dut]", '[[obstacle]]\nkind = "sphere"\nradius = 0.1\n\n[dut]'), "obstacle[0]"),
+    ("a sphere path going back in time", ("[dut]", '[[obstacle]]\nkind = "sphere"\nradius = 0.1\npath = [[1.0, 0.0, 0.0, 1.0], [0.5, 0.0, 0.0, 0.9]]\n\n[dut]'),
+     "obstacle[0].path"),
+    ("a sphere path point without z", ("[dut]", '[[obstacle]]\nkind = "sphere"\nradius = 0.1\npath = [[0.0, 0.0, 1.0], [0.5, 0.0, 0.9]]\n\n[dut]'),
+     "obstacle[0].path"),
     ("the retired [[object]] table", ("[dut]", '[[object]]\nmaterial = "wood"\n\n[dut]'), "object"),
     ("a pulse at a site the robot lacks", ("direction = [1.0, 0.0, 0.0]", 'direction = [1.0, 0.0, 0.0]\n'
                                            'where = "elbow"'), "impact[0].where"),

@@ -128,6 +128,33 @@ def test_command_timeout_holds_the_plant_then_resumes():
     assert not receiver.in_safe_state and inputs[0] == pytest.approx(0.002, abs=5e-7)
 
 
+def test_the_arms_safe_state_cuts_the_torques_and_engages_the_brakes_until_a_command_releases_them():
+    """A `set` safe state (the arm's mapping): constants, not plant outputs; valid commands take over again."""
+    network = LockstepNetwork()
+    dut = network.attach("dut")
+    names = [f"tau_m_{i}" for i in range(1, 5)] + [f"brake_{i}" for i in range(1, 5)]
+    inputs = [0.0] * len(names)
+    receiver = ActuatorReceiver(network.attach("plant"), find_robot("arm").signal_mapping(), {}, names, inputs,
+                                ["tau_J_1"], [1.2])
+    sender = E2ESender(codecs_for("arm")["TorqueCommand"])
+    driving = [2.5, -1.0, 0.5, 1.2, 0.0, 0.0, 0.0, 0.0]
+    frame = lambda values: can.Message(arbitration_id=sender.codec.frame_id, data=sender.encode(values),
+                                       is_extended_id=False, is_fd=True, bitrate_switch=True)
+    for step in range(1, 8):
+        if step <= 2:
+            dut.send(frame(driving))
+        network.advance(step * MS)
+        receiver.step(step * MS)
+        if step <= 4:
+            assert inputs == pytest.approx(driving, abs=1e-4) and not receiver.in_safe_state, step
+    assert receiver.in_safe_state and receiver.command_timeouts == 1
+    assert inputs == [0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0]   # safe torque off, every brake engaged
+    dut.send(frame(driving))
+    network.advance(8 * MS)
+    receiver.step(8 * MS)
+    assert not receiver.in_safe_state and inputs == pytest.approx(driving, abs=1e-4)
+
+
 def test_tension_mode_listens_to_tension_commands_only():
     network = LockstepNetwork()
     dut = network.attach("dut")
@@ -154,6 +181,13 @@ BASE = {"robot": "tendril",
     ({"sensor": [{"message": "TendonTensions", "signals": {"T_1": "T_1", "T_2": "T_2"}}]}, "needs a variable for T_3"),
     ({"safe_state": {"timeout_cycles": 0}}, "timeout_cycles = 0"),
     ({"safe_state": {"hold": {"pulse_peak": "T_1"}}}, "safe_state.hold.pulse_peak"),
+    ({"safe_state": {"set": {"pulse_peak": 0.0}}}, "safe_state.set.pulse_peak: not a plant input"),
+    ({"safe_state": {"set": {"u_cmd_1": "u_1"}}}, "safe_state.set.u_cmd_1 = 'u_1' must be a finite number"),
+    ({"safe_state": {"set": {"u_cmd_1": True}}}, "safe_state.set.u_cmd_1 = True must be a finite number"),
+    ({"safe_state": {"set": {"u_cmd_1": 0.0}, "hold": {"u_cmd_1": "u_1"}}}, "safe_state.set.u_cmd_1: also in"),
+    ({"safe_state": {"hold": {"u_cmd_1": 0.0}}}, "safe_state.hold.u_cmd_1 = 0.0 must name a plant output"),
+    ({"safe_state": {"set": [1.0]}}, "safe_state.set must be a table"),
+    ({"safe_state": {"brake": {}}}, "safe_state: unknown key(s) brake"),
 ])
 def test_mapping_errors_name_the_key(change, fragment):
     with pytest.raises(MappingError) as error:

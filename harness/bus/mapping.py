@@ -2,6 +2,7 @@
 checked against the robot's bus contract: a new robot needs a DBC and a mapping, not a new class."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,6 +32,7 @@ class SignalMapping:
     timeout_cycles: int
     hold: dict[str, str]                       # plant input -> plant output it is held at in the safe state
     source: str
+    set_to: dict[str, float] = field(default_factory=dict)   # plant input -> constant in the safe state (a brake)
 
     def actuators_for(self, parameters: dict[str, float]) -> tuple[MessageMapping, ...]:
         """The command messages active for the plant's parameters (e.g. its actuation mode)."""
@@ -38,7 +40,7 @@ class SignalMapping:
 
     def variables(self) -> set[str]:
         names = {v for m in (*self.sensors, *self.actuators) for v in m.signals.values()}
-        return names | set(self.hold) | set(self.hold.values())
+        return names | set(self.hold) | set(self.hold.values()) | set(self.set_to)
 
 
 def load_mapping(robot: str, path: str | Path, contract: str) -> SignalMapping:
@@ -59,18 +61,35 @@ def parse_mapping(data: dict, robot: str, source: str, contract: str) -> SignalM
     actuators = tuple(_message(entry, f"actuator[{i}]", codecs, source)
                       for i, entry in enumerate(data.get("actuator", [])))
     safe = data.get("safe_state", {})
-    extra = set(safe) - {"timeout_cycles", "hold"}
+    extra = set(safe) - {"timeout_cycles", "hold", "set"}
     if extra:
         raise MappingError(f"{source}: safe_state: unknown key(s) {', '.join(sorted(extra))}")
     timeout = safe.get("timeout_cycles", 3)
     if not isinstance(timeout, int) or timeout < 1:
         raise MappingError(f"{source}: safe_state.timeout_cycles = {timeout!r} must be a whole number ≥ 1")
-    hold = dict(safe.get("hold", {}))
     commanded = {v for m in actuators for v in m.signals.values()}
+    hold = _safe_inputs(safe.get("hold", {}), "hold", commanded, source)
+    set_to = _safe_inputs(safe.get("set", {}), "set", commanded, source)
     for name in hold:
+        if name in set_to:
+            raise MappingError(f"{source}: safe_state.set.{name}: also in safe_state.hold (give one)")
+        if not isinstance(hold[name], str):
+            raise MappingError(f"{source}: safe_state.hold.{name} = {hold[name]!r} must name a plant output")
+    for name, value in set_to.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise MappingError(f"{source}: safe_state.set.{name} = {value!r} must be a finite number")
+    return SignalMapping(robot, contract, sensors, actuators, timeout, hold, source,
+                         {name: float(value) for name, value in set_to.items()})
+
+
+def _safe_inputs(table: object, key: str, commanded: set[str], source: str) -> dict:
+    """`safe_state.hold` or `.set`: a table keyed by plant inputs that some actuator message sets."""
+    if not isinstance(table, dict):
+        raise MappingError(f"{source}: safe_state.{key} must be a table of plant inputs")
+    for name in table:
         if name not in commanded:
-            raise MappingError(f"{source}: safe_state.hold.{name}: not a plant input any actuator message sets")
-    return SignalMapping(robot, contract, sensors, actuators, timeout, hold, source)
+            raise MappingError(f"{source}: safe_state.{key}.{name}: not a plant input any actuator message sets")
+    return dict(table)
 
 
 def _message(entry: dict, key: str, codecs, source: str) -> MessageMapping:

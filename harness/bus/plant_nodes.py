@@ -130,8 +130,9 @@ class _Accepted:
 class ActuatorReceiver:
     """Each step, takes the command frames delivered so far: checked (counter, checksum, length) ones become plant
     inputs in `inputs` (a buffer the runner writes to the plant); rejected ones are counted and logged. With no
-    valid command for `timeout_cycles` cycles the inputs are held at plant outputs (the safe state) until valid
-    commands return; each such episode counts as one command timeout."""
+    valid command for `timeout_cycles` cycles the inputs are held at plant outputs or set to constants (the safe
+    state: hold the pressures, engage the brakes) until valid commands return; each such episode counts as one
+    command timeout."""
 
     def __init__(self, bus: can.BusABC, mapping: SignalMapping, parameters: dict[str, float],
                  input_names: Sequence[str], inputs: MutableSequence[float],
@@ -152,6 +153,9 @@ class ActuatorReceiver:
         held = [name for name in mapping.hold if name in input_names and self._commands(name)]
         self._hold_targets = _indices(held, input_names, f"{mapping.source}: safe_state.hold")
         self._hold_sources = _indices([mapping.hold[n] for n in held], output_names, f"{mapping.source}: safe_state")
+        constant = [name for name in mapping.set_to if name in input_names and self._commands(name)]
+        self._set_targets = _indices(constant, input_names, f"{mapping.source}: safe_state.set")
+        self._set_values = [mapping.set_to[name] for name in constant]
         self.last_valid_ns: int | None = None
         self.in_safe_state = False
         self.command_timeouts = 0
@@ -242,3 +246,5 @@ class ActuatorReceiver:
                     self.timeout_ns // self.cycle_ns)
         for target, source in zip(self._hold_targets, self._hold_sources):
             self.inputs[target] = self.outputs[source]
+        for target, value in zip(self._set_targets, self._set_values):
+            self.inputs[target] = value

@@ -36,6 +36,27 @@ class Reaction:
     sphere_forces: list[float] = field(default_factory=list)
 
 
+class PiecewiseLinear:
+    """A path [[t, value...], ...]: the values before its first time, linear between its points, the last values
+    after its end; the rate is the segment's slope (0 outside the path)."""
+
+    def __init__(self, path: Sequence[Sequence[float]]):
+        self._times = [float(point[0]) for point in path]
+        self._values = [tuple(float(v) for v in point[1:]) for point in path]
+
+    def at(self, t_s: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        times, values = self._times, self._values
+        still = tuple(0.0 for _ in values[0])
+        if t_s <= times[0]:
+            return values[0], still
+        for k in range(1, len(times)):
+            if t_s < times[k]:
+                span = times[k] - times[k - 1]
+                rate = tuple((b - a) / span for a, b in zip(values[k - 1], values[k]))
+                return tuple(a + r * (t_s - times[k - 1]) for a, r in zip(values[k - 1], rate)), rate
+        return values[-1], still
+
+
 def dot(a: Sequence[float], b: Sequence[float]) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 

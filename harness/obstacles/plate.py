@@ -6,8 +6,8 @@ from typing import Annotated, Literal
 
 from pydantic import Field, field_validator
 
-from harness.obstacles.base import ObstacleModel
-from harness.plan.fields import ContactSurface, Vector3, unit_vector
+from harness.obstacles.base import ObstacleModel, PiecewiseLinear
+from harness.plan.fields import ContactSurface, Vector3, path_times, unit_vector
 
 
 class PlateImpact(ContactSurface):
@@ -27,12 +27,7 @@ class PlateImpact(ContactSurface):
     @field_validator("path")
     @classmethod
     def _increasing(cls, value: list[list[float]]) -> list[list[float]]:
-        times = [point[0] for point in value]
-        if any(b <= a for a, b in zip(times, times[1:])):
-            raise ValueError("path times must increase")
-        if times[0] < 0:
-            raise ValueError("path times must not be negative")
-        return value
+        return path_times(value)
 
 
 class Plate(ObstacleModel):
@@ -44,17 +39,11 @@ class Plate(ObstacleModel):
 
     def __init__(self, spec: PlateImpact, step_s: float):
         super().__init__(spec, step_s)
-        self._path = [(float(t), float(d)) for t, d in spec.path]
+        self._path = PiecewiseLinear(spec.path)
 
     def offset_and_rate(self, t_s: float) -> tuple[float, float]:
-        path = self._path
-        if t_s <= path[0][0]:
-            return path[0][1], 0.0
-        for (t0, d0), (t1, d1) in zip(path, path[1:]):
-            if t_s < t1:
-                rate = (d1 - d0) / (t1 - t0)
-                return d0 + rate * (t_s - t0), rate
-        return path[-1][1], 0.0
+        (offset,), (rate,) = self._path.at(t_s)
+        return offset, rate
 
     def half_spaces(self, t_s, reaction):
         offset, rate = self.offset_and_rate(t_s)

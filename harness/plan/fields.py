@@ -54,6 +54,16 @@ def unit_vector(value: list[float], what: str) -> list[float]:
     return value
 
 
+def path_times(path: list[list[float]]) -> list[list[float]]:
+    """A `path` of [[t, value...], ...] rows: its times start at 0 or later and increase."""
+    times = [point[0] for point in path]
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise ValueError("path times must increase")
+    if times[0] < 0:
+        raise ValueError("path times must not be negative")
+    return path
+
+
 MATERIALS_FILE = Path(__file__).resolve().parents[2] / "fixtures" / "materials.toml"
 DEFAULT_STIFFNESS, DEFAULT_DAMPING = 2000.0, 0.3       # MODELS.md §4a tip contact
 
