@@ -12,6 +12,7 @@ from types import MappingProxyType
 from typing import Any
 
 from buscontract.events import detector_ids
+from contact.arm_model import ArmModel
 
 PRESET_DIR = Path(__file__).with_name("presets")
 
@@ -83,7 +84,7 @@ class OctArmModel:
         return self.mass[-1]
 
 
-MODEL_TYPES: dict[str, type] = {"tendril": TendrilModel, "octarm": OctArmModel}
+MODEL_TYPES: dict[str, type] = {"tendril": TendrilModel, "octarm": OctArmModel, "arm": ArmModel}
 
 
 @dataclass(frozen=True)
@@ -123,7 +124,7 @@ class Preset:
     name: str
     description: str
     source: Path
-    model: TendrilModel | OctArmModel
+    model: TendrilModel | OctArmModel | ArmModel
     settings: Settings
     thresholds: Mapping[str, float]
 
@@ -169,6 +170,10 @@ _MODEL_CHECKS: dict[str, tuple[typing.Callable[[Any], bool], str]] = {
     "B_bend": (lambda v: v >= 0.0, "must be >= 0"),
     "p_max": (lambda v: v > 0.0, "must be > 0"),
     "p_nominal": (lambda v: v > 0.0, "must be > 0"),
+    **{name: (lambda v: v > 0.0, "must be > 0") for name in ("m_upper", "com_upper", "upper_length", "m_fore",
+                                                                "com_fore", "fore_length", "link_radius", "K_r")},
+    "K_J": (lambda v: all(x > 0.0 for x in v), "every value must be > 0"),
+    "torque_lsb": (lambda v: all(x > 0.0 for x in v), "every value must be > 0"),
 }
 
 
