@@ -34,34 +34,49 @@ class ArmModel:
         return 0
 
 
-def _dh(alpha: float, d: float, theta: float) -> np.ndarray:
-    """Craig's modified DH transform Rot_x(α) Trans_z(d) Rot_z(θ) for a row with a = 0."""
-    ca, sa, ct, st = math.cos(alpha), math.sin(alpha), math.cos(theta), math.sin(theta)
-    return np.array([[ct, -st, 0.0, 0.0],
-                     [st * ca, ct * ca, -sa, -sa * d],
-                     [st * sa, ct * sa, ca, ca * d],
-                     [0.0, 0.0, 0.0, 1.0]])
-
-
 class ArmKinematics:
     """Frames, points, Jacobians and the rigid-body terms of the chain at a configuration q (link angles)."""
 
     def __init__(self, model: ArmModel):
         self.model = model
         half = 0.5 * math.pi
-        self._rows = ((0.0, 0.0, 0.0), (-half, 0.0, -half), (-half, model.upper_length, -half), (-half, 0.0, 0.0))
+        rows = ((0.0, 0.0, 0.0), (-half, 0.0, -half), (-half, model.upper_length, -half), (-half, 0.0, 0.0))
+        self._rows = tuple((math.cos(alpha), math.sin(alpha), d, offset) for alpha, d, offset in rows)
         self._bodies = ((UPPER_ARM, model.m_upper, np.array([0.0, model.com_upper, 0.0]),
                          _cylinder(model.m_upper, model.link_radius, model.upper_length)),
                         (FOREARM, model.m_fore, np.array([0.0, -model.com_fore, 0.0]),
                          _cylinder(model.m_fore, model.link_radius, model.fore_length)))
         self._gravity = np.asarray(model.g, dtype=float)
+        # per link: its frame, m, the centre of mass in that frame (the gravity torques run every sample: floats)
+        self._weights = tuple((frame, mass, tuple(float(c) for c in com)) for frame, mass, com, _ in self._bodies)
+
+    def chain(self, q: Sequence[float]) -> list[tuple[tuple[float, ...], tuple[float, float, float]]]:
+        """(rotation as a row-major 9-tuple, origin) of DH frames 1..4 in the base, in plain floats: the hot
+        path's form (a 4 × 4 numpy product per joint costs ten times as much)."""
+        rotation, origin = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0)
+        out = []
+        for (ca, sa, d, offset), angle in zip(self._rows, q):
+            ct, st = math.cos(angle + offset), math.sin(angle + offset)
+            r0, r1, r2, r3, r4, r5, r6, r7, r8 = rotation
+            # the row's Rot_x(α) Rot_z(θ): columns (ct, st ca, st sa), (−st, ct ca, ct sa), (0, −sa, ca)
+            a0, a1, a2, b0, b1, b2 = ct, st * ca, st * sa, -st, ct * ca, ct * sa
+            rotation = (r0 * a0 + r1 * a1 + r2 * a2, r0 * b0 + r1 * b1 + r2 * b2, -r1 * sa + r2 * ca,
+                        r3 * a0 + r4 * a1 + r5 * a2, r3 * b0 + r4 * b1 + r5 * b2, -r4 * sa + r5 * ca,
+                        r6 * a0 + r7 * a1 + r8 * a2, r6 * b0 + r7 * b1 + r8 * b2, -r7 * sa + r8 * ca)
+            if d:   # the row's translation (0, −sa d, ca d), in the previous frame
+                origin = (origin[0] + d * (-r1 * sa + r2 * ca), origin[1] + d * (-r4 * sa + r5 * ca),
+                          origin[2] + d * (-r7 * sa + r8 * ca))
+            out.append((rotation, origin))
+        return out
 
     def frames(self, q: Sequence[float]) -> list[np.ndarray]:
         """Base transforms (4 × 4) of DH frames 1..4."""
-        out, total = [], np.eye(4)
-        for (alpha, d, offset), angle in zip(self._rows, q):
-            total = total @ _dh(alpha, d, angle + offset)
-            out.append(total)
+        out = []
+        for rotation, origin in self.chain(q):
+            transform = np.eye(4)
+            transform[:3, :3] = np.reshape(rotation, (3, 3))
+            transform[:3, 3] = origin
+            out.append(transform)
         return out
 
     def point(self, q: Sequence[float], frame: int, local: Sequence[float]) -> np.ndarray:
@@ -81,12 +96,20 @@ class ArmKinematics:
         return jacobian
 
     def gravity_torques(self, q: Sequence[float]) -> np.ndarray:
-        """τ_g(q) = ∂V/∂q = −Σ m J_comᵀ g⃗: the joint torques that hold the arm still (paper 2 eq. 8, generalised)."""
-        frames = self.frames(q)
-        torque = np.zeros(JOINTS)
-        for frame, mass, com, _ in self._bodies:
-            torque -= mass * self.point_jacobian(q, frame, com, frames).T @ self._gravity
-        return torque
+        """τ_g(q) = ∂V/∂q = −Σ m J_comᵀ g⃗: the joint torques that hold the arm still (paper 2 eq. 8, generalised).
+        Joint j's share of a link's weight m g⃗ at c is −m g⃗ · (z_j × (c − o_j))."""
+        chain = self.chain(q)
+        gx, gy, gz = self.model.g
+        torque = [0.0] * JOINTS
+        for frame, mass, com in self._weights:
+            px, py, pz = _transform(*chain[frame], com)
+            for j in range(frame + 1):
+                rotation, (jx, jy, jz) = chain[j]
+                zx, zy, zz = rotation[2], rotation[5], rotation[8]
+                dx, dy, dz = px - jx, py - jy, pz - jz
+                lever = (zy * dz - zz * dy, zz * dx - zx * dz, zx * dy - zy * dx)      # z_j × (c − o_j)
+                torque[j] -= mass * (gx * lever[0] + gy * lever[1] + gz * lever[2])
+        return np.array(torque)
 
     def mass_matrix(self, q: Sequence[float]) -> np.ndarray:
         """M(q) = Σ m J_vᵀJ_v + J_ωᵀ (R I Rᵀ) J_ω over the two links (cylinders of radius h)."""
@@ -101,7 +124,8 @@ class ArmKinematics:
             mass_matrix += mass * linear.T @ linear + angular.T @ (rotation @ inertia @ rotation.T) @ angular
         return mass_matrix
 
-    def coriolis_transpose_times_rate(self, q: Sequence[float], rate: Sequence[float], step: float = 1e-6) -> np.ndarray:
+    def coriolis_transpose_times_rate(self, q: Sequence[float], rate: Sequence[float],
+                                      step: float = 1e-6) -> np.ndarray:
         """(Cᵀ(q, q̇) q̇)_k = ½ q̇ᵀ (∂M/∂q_k) q̇ = ∂T/∂q_k, by central differences of M (MODELS.md §6)."""
         q, rate = np.asarray(q, dtype=float), np.asarray(rate, dtype=float)
         out = np.zeros(JOINTS)
@@ -111,6 +135,15 @@ class ArmKinematics:
             change = self.mass_matrix(q + shift) - self.mass_matrix(q - shift)
             out[k] = 0.5 * rate @ change @ rate / (2.0 * step)
         return out
+
+
+def _transform(rotation: tuple[float, ...], origin: tuple[float, float, float],
+               local: tuple[float, float, float]) -> tuple[float, float, float]:
+    """R local + o, in floats (R row-major)."""
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = rotation
+    x, y, z = local
+    return (origin[0] + r0 * x + r1 * y + r2 * z, origin[1] + r3 * x + r4 * y + r5 * z,
+            origin[2] + r6 * x + r7 * y + r8 * z)
 
 
 def _cylinder(mass: float, radius: float, length: float) -> np.ndarray:

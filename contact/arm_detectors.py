@@ -1,0 +1,110 @@
+"""The arm's estimator and contact detectors (MODELS.md §4c, paper 2 §4): the link angles q̂ = θ − τ_J/K_J, the
+external torques τ_ext = τ_g(q̂) − τ_meas against a slowly tracked sensor bias, and the `torque` and
+`torque_rate` detectors of the arm's registry."""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from contact.arm_model import JOINTS, ArmKinematics
+from contact.detectors import NAN, Detector, ResidualFilter, register_detector
+from contact.presets import Preset
+
+#: s, time constant of the bias tracker on τ_ext: slow beside a contact's rise (tens of ms), fast beside the
+#: torque sensors' non-linearity error drifting with the pose (2.5 % FS of the gravity torque, over seconds)
+BIAS_TIME = 0.5
+
+
+@dataclass
+class ArmState:
+    """One sample as the detectors see it; `valid` is False for a lost sample (then every value is stale)."""
+
+    t: float = 0.0
+    valid: bool = False
+    settled: bool = False                                  # the filters have run their warm-up since a restart
+    link_angles: np.ndarray = None                         # q̂ [rad]
+    measured_torques: np.ndarray = None                    # τ_meas [N·m]
+    external_torques: np.ndarray = None                    # τ_ext = τ_g(q̂) − τ_meas [N·m]
+    residual: np.ndarray = None                            # τ_ext less its tracked bias [N·m]
+    torque_rates: np.ndarray = None                        # dτ_meas/dt after the preset's filter [N·m/s]
+
+
+class ArmEstimator:
+    """Turns each sample of measured joint torques and motor angles into an ArmState. A lost sample (None) leaves
+    the filters where they were; more than `bridge` lost in a row restart them (and the warm-up)."""
+
+    def __init__(self, preset: Preset):
+        self.model = preset.model
+        self.kinematics = ArmKinematics(self.model)
+        settings = preset.settings
+        self.sample_time = settings.sample_time
+        self.warmup, self.bridge = settings.warmup, settings.bridge
+        self._coefficient = settings.filter_coefficient if settings.filter_stages else None
+        self._stiffness = np.asarray(self.model.K_J, dtype=float)
+        self._bias_gain = 1.0 - math.exp(-self.sample_time / BIAS_TIME)
+        self.state = ArmState()
+        self._restart()
+
+    def _restart(self) -> None:
+        self._torque_filter = ResidualFilter(JOINTS, self._coefficient)
+        self._filtered: Sequence[float] | None = None
+        self._bias: np.ndarray | None = None
+        self._samples = 0
+        self._lost = 0
+
+    def update(self, t: float, torques: Sequence[float] | None, angles: Sequence[float] | None,
+               in_contact: bool = False) -> ArmState:
+        """One sample; `in_contact` freezes the bias tracker (a contact is not a bias)."""
+        state = self.state
+        state.t = t
+        if torques is None or angles is None or not all(map(math.isfinite, (*torques, *angles))):
+            self._lost += 1
+            if self._lost > self.bridge:
+                self._restart()
+            state.valid = False
+            return state
+        self._lost = 0
+        measured = np.asarray(torques, dtype=float)
+        link_angles = np.asarray(angles, dtype=float) - measured / self._stiffness
+        external = self.kinematics.gravity_torques(link_angles) - measured
+        if self._bias is None:
+            self._bias = external.copy()
+        elif not in_contact:
+            self._bias += self._bias_gain * (external - self._bias)
+        filtered = self._torque_filter(list(measured))
+        rates = np.zeros(JOINTS) if self._filtered is None else \
+            (np.asarray(filtered) - np.asarray(self._filtered)) / self.sample_time
+        self._filtered = filtered
+        self._samples += 1
+        state.valid, state.settled = True, self._samples > self.warmup
+        state.link_angles, state.measured_torques, state.external_torques = link_angles, measured, external
+        state.residual, state.torque_rates = external - self._bias, rates
+        return state
+
+
+@register_detector("torque", robots=("arm",))
+class JointTorqueTest(Detector):
+    """Paper 2's contact test: the largest joint's |τ_g(q̂) − τ_meas| against its tracked bias [N·m]."""
+
+    unit = "N.m"
+
+    def _evaluate(self, state: ArmState) -> float:
+        if not (state.valid and state.settled):
+            return NAN
+        return float(np.max(np.abs(state.residual)))
+
+
+@register_detector("torque_rate", robots=("arm",))
+class TorqueRate(Detector):
+    """The largest joint's |dτ_meas/dt| after the preset's filter [N·m/s]: an impact shows as a steep rise
+    whatever the object (paper 2, Fig. 7(f))."""
+
+    unit = "N.m/s"
+
+    def _evaluate(self, state: ArmState) -> float:
+        if not (state.valid and state.settled):
+            return NAN
+        return float(np.max(np.abs(state.torque_rates)))
