@@ -1,6 +1,6 @@
-"""The arm's estimator and contact detectors (MODELS.md §4c, paper 2 §4): the link angles q̂ = θ − τ_J/K_J, the
-external torques τ_ext = τ_g(q̂) − τ_meas against a slowly tracked sensor bias, and the `torque` and
-`torque_rate` detectors of the arm's registry."""
+"""The arm's estimator and contact detectors (MODELS.md §4c, §6, paper 2 §4): the link angles q̂ = θ − τ_J/K_J, the
+external torques τ_ext = τ_g(q̂) − τ_meas against a slowly tracked sensor bias, and the `torque`, `torque_rate` and
+`mo` detectors of the arm's registry."""
 from __future__ import annotations
 
 import math
@@ -30,6 +30,11 @@ class ArmState:
     external_torques: np.ndarray = None                    # τ_ext = τ_g(q̂) − τ_meas [N·m]
     residual: np.ndarray = None                            # τ_ext less its tracked bias [N·m]
     torque_rates: np.ndarray = None                        # dτ_meas/dt after the preset's filter [N·m/s]
+    filtered_torques: Sequence[float] = ()                 # τ_meas after the preset's filter [N·m]
+    filtered_angles: Sequence[float] = ()                  # q̂ after the same filter [rad]
+    link_rates: Sequence[float] = ()                       # their backward difference [rad/s]
+    restarts: int = 0                                      # estimator restarts so far (a detector's cue to reset)
+    in_contact: bool = False                               # the caller's word: bias trackers hold still
 
 
 class ArmEstimator:
@@ -50,7 +55,10 @@ class ArmEstimator:
 
     def _restart(self) -> None:
         self._torque_filter = ResidualFilter(JOINTS, self._coefficient)
+        self._angle_filter = ResidualFilter(JOINTS, self._coefficient)
         self._filtered: Sequence[float] | None = None
+        self._filtered_angles: Sequence[float] | None = None
+        self.state.restarts += 1
         self._bias: np.ndarray | None = None
         self._samples = 0
         self._lost = 0
@@ -67,6 +75,7 @@ class ArmEstimator:
             state.valid = False
             return state
         self._lost = 0
+        state.in_contact = in_contact
         measured = np.asarray(torques, dtype=float)
         link_angles = np.asarray(angles, dtype=float) - measured / self._stiffness
         external = self.kinematics.gravity_torques(link_angles) - measured
@@ -74,10 +83,18 @@ class ArmEstimator:
             self._bias = external.copy()
         elif not in_contact:
             self._bias += self._bias_gain * (external - self._bias)
+        if self._filtered is None:      # the filters start at the first sample, not at zero
+            self._torque_filter.start_at(list(measured))
+            self._angle_filter.start_at(list(link_angles))
         filtered = self._torque_filter(list(measured))
         rates = np.zeros(JOINTS) if self._filtered is None else \
             (np.asarray(filtered) - np.asarray(self._filtered)) / self.sample_time
         self._filtered = filtered
+        angles = self._angle_filter(list(link_angles))
+        previous = angles if self._filtered_angles is None else self._filtered_angles
+        state.link_rates = [(a - b) / self.sample_time for a, b in zip(angles, previous)]
+        state.filtered_torques, state.filtered_angles = filtered, angles
+        self._filtered_angles = angles
         self._samples += 1
         state.valid, state.settled = True, self._samples > self.warmup
         state.link_angles, state.measured_torques, state.external_torques = link_angles, measured, external
@@ -108,3 +125,51 @@ class TorqueRate(Detector):
         if not (state.valid and state.settled):
             return NAN
         return float(np.max(np.abs(state.torque_rates)))
+
+
+@register_detector("mo", robots=("arm",))
+class FlexibleJointMomentumObserver(Detector):
+    """The generalized-momentum observer on the link side (MODELS.md §6, flexible joints): p = M(q̂) q̂̇,
+    r_n = K_O (p_n − p_0 − I_n), I_n = I_{n−1} + T_s (τ_J + Cᵀq̇ − g + r_{n−1}), so ṙ = K_O (τ_ext − r), on the
+    filtered q̂ and τ_J; the output is the largest joint's |r| [N·m] after the preset's residual filter, against a
+    bias tracked out of contact as the torque test's is (the torque sensors' non-linearity enters r as it does
+    τ_ext)."""
+
+    unit = "N.m"
+
+    def __init__(self, preset: Preset, threshold: float | None = None):
+        super().__init__(preset, threshold)
+        self.kinematics = ArmKinematics(preset.model)
+        settings = preset.settings
+        self.gain, self.sample_time = settings.mo_gain, settings.sample_time
+        self._smoothing = settings.mo_filter_coefficient
+        self.residual = [0.0] * JOINTS
+        self._restarts = -1
+        self._bias_gain = 1.0 - math.exp(-self.sample_time / BIAS_TIME)
+
+    def _reset(self, momentum: Sequence[float]) -> None:
+        self._initial = list(momentum)
+        self._integral = [0.0] * JOINTS
+        self.residual = [0.0] * JOINTS
+        self._filter = ResidualFilter(JOINTS, self._smoothing)
+        self._bias: list[float] | None = None
+
+    def _evaluate(self, state: ArmState) -> float:
+        if not state.valid:
+            return NAN
+        momentum, coriolis, gravity = self.kinematics.momentum_terms(state.filtered_angles, state.link_rates)
+        if state.restarts != self._restarts:
+            self._restarts = state.restarts
+            self._reset(momentum)
+        step, gain = self.sample_time, self.gain
+        self._integral = [i + step * (tau + c - g + r) for i, tau, c, g, r in
+                          zip(self._integral, state.filtered_torques, coriolis, gravity, self.residual)]
+        self.residual = [gain * (p - p0 - i) for p, p0, i in zip(momentum, self._initial, self._integral)]
+        smoothed = self._filter(self.residual)
+        if not state.settled:
+            return NAN
+        if self._bias is None:
+            self._bias = list(smoothed)
+        elif not state.in_contact:
+            self._bias = [b + self._bias_gain * (r - b) for b, r in zip(self._bias, smoothed)]
+        return max(abs(r - b) for r, b in zip(smoothed, self._bias))

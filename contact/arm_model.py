@@ -49,6 +49,8 @@ class ArmKinematics:
         self._gravity = np.asarray(model.g, dtype=float)
         # per link: its frame, m, the centre of mass in that frame (the gravity torques run every sample: floats)
         self._weights = tuple((frame, mass, tuple(float(c) for c in com)) for frame, mass, com, _ in self._bodies)
+        self._float_bodies = tuple((frame, mass, tuple(float(c) for c in com), tuple(float(x) for x in inertia.diagonal()))
+                                   for frame, mass, com, inertia in self._bodies)
 
     def chain(self, q: Sequence[float]) -> list[tuple[tuple[float, ...], tuple[float, float, float]]]:
         """(rotation as a row-major 9-tuple, origin) of DH frames 1..4 in the base, in plain floats: the hot
@@ -124,6 +126,37 @@ class ArmKinematics:
             mass_matrix += mass * linear.T @ linear + angular.T @ (rotation @ inertia @ rotation.T) @ angular
         return mass_matrix
 
+    def momentum_terms(self, q: Sequence[float], rate: Sequence[float]
+                       ) -> tuple[list[float], list[float], list[float]]:
+        """The momentum observer's terms at (q, q̇) in floats: p = M q̇, Cᵀq̇ = ∂T/∂q and g = τ_g, without forming M
+        or differencing it. Joint k turns everything beyond it about z_k through o_k, so with r = c − o_k, the link
+        velocity v and rate ω, w_k = Σ_{j≤k} q̇_j z_j and u_k = Σ_{j≤k} q̇_j z_j × (c − o_j):
+        ∂v/∂q_k = w_k × (z_k × r) + z_k × (v − u_k), ∂ω/∂q_k = z_k × (ω − w_k), and the world inertia turns too,
+        adding (I ω)·(ω × z_k)."""
+        chain = self.chain(q)
+        axes = [(rotation[2], rotation[5], rotation[8]) for rotation, _ in chain]
+        origins = [origin for _, origin in chain]
+        momentum, coriolis = [0.0] * JOINTS, [0.0] * JOINTS
+        for frame, mass, com, inertia in self._float_bodies:
+            rotation, origin = chain[frame]
+            centre = _transform(rotation, origin, com)
+            levers = [_cross(axes[j], _sub(centre, origins[j])) for j in range(frame + 1)]
+            velocity = _sum(_scale(levers[j], rate[j]) for j in range(frame + 1))
+            spin = _sum(_scale(axes[j], rate[j]) for j in range(frame + 1))
+            angular = _rotate(rotation, _mul(inertia, _rotate_back(rotation, spin)))     # I_world ω
+            partial_spin, partial_velocity = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+            for k in range(frame + 1):
+                momentum[k] += mass * _dot(velocity, levers[k]) + _dot(angular, axes[k])
+                partial_spin = _add(partial_spin, _scale(axes[k], rate[k]))           # w_k
+                partial_velocity = _add(partial_velocity, _scale(levers[k], rate[k]))  # u_k
+                lever = _sub(centre, origins[k])
+                d_velocity = _add(_cross(partial_spin, _cross(axes[k], lever)),
+                                  _cross(axes[k], _sub(velocity, partial_velocity)))
+                d_spin = _cross(axes[k], _sub(spin, partial_spin))
+                coriolis[k] += mass * _dot(velocity, d_velocity) + _dot(angular, d_spin) \
+                    + _dot(angular, _cross(spin, axes[k]))
+        return momentum, coriolis, list(self.gravity_torques(q))
+
     def coriolis_transpose_times_rate(self, q: Sequence[float], rate: Sequence[float],
                                       step: float = 1e-6) -> np.ndarray:
         """(Cᵀ(q, q̇) q̇)_k = ½ q̇ᵀ (∂M/∂q_k) q̇ = ∂T/∂q_k, by central differences of M (MODELS.md §6)."""
@@ -144,6 +177,52 @@ def _transform(rotation: tuple[float, ...], origin: tuple[float, float, float],
     x, y, z = local
     return (origin[0] + r0 * x + r1 * y + r2 * z, origin[1] + r3 * x + r4 * y + r5 * z,
             origin[2] + r6 * x + r7 * y + r8 * z)
+
+
+def _cross(a, b) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _dot(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _add(a, b) -> tuple[float, float, float]:
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def _sub(a, b) -> tuple[float, float, float]:
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _scale(a, factor: float) -> tuple[float, float, float]:
+    return (a[0] * factor, a[1] * factor, a[2] * factor)
+
+
+def _sum(vectors) -> tuple[float, float, float]:
+    total = (0.0, 0.0, 0.0)
+    for vector in vectors:
+        total = _add(total, vector)
+    return total
+
+
+def _mul(diagonal, a) -> tuple[float, float, float]:
+    """A diagonal inertia (its diagonal) times a vector."""
+    return (diagonal[0] * a[0], diagonal[1] * a[1], diagonal[2] * a[2])
+
+
+def _rotate(rotation, a) -> tuple[float, float, float]:
+    """R a (R row-major)."""
+    return (rotation[0] * a[0] + rotation[1] * a[1] + rotation[2] * a[2],
+            rotation[3] * a[0] + rotation[4] * a[1] + rotation[5] * a[2],
+            rotation[6] * a[0] + rotation[7] * a[1] + rotation[8] * a[2])
+
+
+def _rotate_back(rotation, a) -> tuple[float, float, float]:
+    """Rᵀ a."""
+    return (rotation[0] * a[0] + rotation[3] * a[1] + rotation[6] * a[2],
+            rotation[1] * a[0] + rotation[4] * a[1] + rotation[7] * a[2],
+            rotation[2] * a[0] + rotation[5] * a[1] + rotation[8] * a[2])
 
 
 def _cylinder(mass: float, radius: float, length: float) -> np.ndarray:

@@ -118,6 +118,10 @@ class ResidualFilter:
         self.coefficient = coefficient
         self._stages = [[0.0] * width, [0.0] * width]
 
+    def start_at(self, values: Sequence[float]) -> None:
+        """Both stages at `values`, as if they had always been there (a signal that does not start at zero)."""
+        self._stages = [list(values), list(values)]
+
     def __call__(self, residual: Sequence[float]) -> Sequence[float]:
         a = self.coefficient
         if a is None:
