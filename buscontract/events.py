@@ -1,6 +1,7 @@
 """DUT reports on the wire: a contact event is two frames (ContactEvent: counter + event time in ns;
 ContactEventValue: the same counter, detector id, magnitude, direction) paired by their shared counter; an
-obstacle-map entry is one frame; the sensor-frame status (what the DUT's E2E checks rejected) is one frame. Encoders
+obstacle-map entry is one frame; the sensor-frame status (what the DUT's E2E checks rejected) is one frame; a force,
+contact-location or stiffness estimate is one frame each, stamped by the rig with the step that sent it. Encoders
 for the DUT, an assembler for the rig."""
 from __future__ import annotations
 
@@ -15,6 +16,9 @@ EVENT_TIME = "ContactEvent"
 EVENT_VALUE = "ContactEventValue"
 MAP_ENTRY = "ObstacleMapEntry"
 FRAME_STATUS = "SensorFrameStatus"
+FORCE_REPORT = "ContactForce"
+LOCATION_REPORT = "ContactLocation"
+STIFFNESS_REPORT = "StiffnessEstimate"
 FRAME_COUNT_LIMIT = 65534            # the status counts saturate here (0xFFFF is the not-available value)
 
 
@@ -68,6 +72,97 @@ class FrameStatusCounts:
     wrong_length: int = 0
 
 
+@dataclass(frozen=True)
+class ForceReport:
+    """A ContactForce frame: the base-frame force on the robot [N] (NaN where not available), the link it acts on
+    (the value table's name, None if not available), whether the component along that link's axis is left out
+    (the vector is then the part normal to the axis), the DUT's reliability flag and its Jacobian's condition."""
+
+    time_ns: int                          # the SYNC time of the step that sent it (the rig's stamp)
+    force: tuple[float, float, float]
+    link: str | None
+    unobservable: bool
+    unreliable: bool
+    condition: float
+
+
+@dataclass(frozen=True)
+class LocationReport:
+    """A ContactLocation frame: a base-frame contact point [m] (NaN where not available) on a link, what located
+    it, which tracked contact it is, and whether the contact is there (valid) or has ended."""
+
+    time_ns: int
+    point: tuple[float, float, float]
+    link: str | None
+    source: str | None
+    index: int | None
+    valid: bool
+
+
+@dataclass(frozen=True)
+class StiffnessReport:
+    """A StiffnessEstimate frame: the object's stiffness k_o and the total k_i [N/m] (NaN where not available:
+    k_o then means none measurable, "rigid"), the material class, safe/dangerous and a confidence 0..1."""
+
+    time_ns: int
+    object_stiffness: float
+    total_stiffness: float
+    material: str | None
+    dangerous: bool
+    confidence: float
+
+
+_REPORT_SIGNALS = {
+    FORCE_REPORT: ("ForceX", "ForceY", "ForceZ", "ForceCondition", "ForceLink", "ForceUnobservable",
+                   "ForceUnreliable"),
+    LOCATION_REPORT: ("LocationX", "LocationY", "LocationZ", "LocationLink", "LocationSource", "LocationIndex",
+                      "LocationValid"),
+    STIFFNESS_REPORT: ("StiffnessObject", "StiffnessTotal", "StiffnessClass", "StiffnessDangerous",
+                       "StiffnessConfidence"),
+}   # what the rig reads of each estimate report (a contract whose message lacks one of them: not decoded)
+
+
+class _ReportFields:
+    """One report message's frame as named fields: physical values with NaN for a signal's not-available raw
+    value, value-table names, 1-bit flags."""
+
+    def __init__(self, codec: MessageCodec):
+        self.codec = codec
+        self._index = {name: i for i, name in enumerate(codec.signal_names)}
+        self._choices = [{int(raw): str(name) for raw, name in (signal.choices or {}).items()}
+                         for signal in codec.message.signals]
+        self.raws: tuple = ()
+        self.values: tuple = ()
+
+    def read(self, data: bytes) -> "_ReportFields":
+        self.raws, self.values = self.codec.decode_raw(data), self.codec.decode(data)
+        return self
+
+    def _missing(self, i: int) -> bool:
+        missing, raw = self.codec.not_available[i], self.raws[i]
+        if isinstance(missing, float):
+            return math.isnan(missing) and math.isnan(raw)
+        return missing is not None and raw == missing
+
+    def value(self, name: str) -> float:
+        i = self._index[name]
+        return math.nan if self._missing(i) else float(self.values[i])
+
+    def vector(self, *names: str) -> tuple[float, float, float]:
+        return tuple(self.value(name) for name in names)  # type: ignore[return-value]
+
+    def choice(self, name: str) -> str | None:
+        i = self._index[name]
+        return None if self._missing(i) else self._choices[i].get(int(self.raws[i]))
+
+    def integer(self, name: str) -> int | None:
+        i = self._index[name]
+        return None if self._missing(i) else int(self.raws[i])
+
+    def flag(self, name: str) -> bool:
+        return bool(self.raws[self._index[name]])
+
+
 class EventEncoder:
     """The DUT side: frames (id, payload) for contact events and obstacle-map entries."""
 
@@ -116,6 +211,10 @@ class EventAssembler:
         self._map, self._status = codecs.get(MAP_ENTRY), codecs.get(FRAME_STATUS)   # optional reports
         self._map_id = self._map.frame_id if self._map is not None else None
         self._status_id = self._status.frame_id if self._status is not None else None
+        self._estimates = {codecs[name].frame_id: (_ReportFields(codecs[name]), read)
+                           for name, read in ((FORCE_REPORT, self._force), (LOCATION_REPORT, self._location),
+                                              (STIFFNESS_REPORT, self._stiffness))
+                           if name in codecs and set(_REPORT_SIGNALS[name]) <= set(codecs[name].signal_names)}
         self._names = {raw: name for name, raw in detector_ids(contract).items()}
         self._times: dict[int, int] = {}
         self.unpaired = 0
@@ -123,6 +222,12 @@ class EventAssembler:
         self.events: list[ContactEvent] = []
         self.map: dict[int, MapEntry] = {}
         self.frame_status: FrameStatusCounts | None = None     # the DUT's latest report, if it sent one
+        #: the SYNC time of the DUT step whose frames are being fed: the estimate reports carry no time of their own,
+        #: so whoever feeds the frames says which step sent them (the runner)
+        self.sent_ns = 0
+        self.forces: list[ForceReport] = []
+        self.locations: list[LocationReport] = []
+        self.stiffnesses: list[StiffnessReport] = []
 
     def feed(self, arbitration_id: int, data: bytes) -> None:
         try:
@@ -153,3 +258,21 @@ class EventAssembler:
                 self.map.pop(entry.index, None)
         elif arbitration_id == self._status_id:
             self.frame_status = FrameStatusCounts(*(int(raw) for raw in self._status.decode_raw(data)))
+        elif arbitration_id in self._estimates:
+            fields, read = self._estimates[arbitration_id]
+            read(fields.read(data))
+
+    def _force(self, f: _ReportFields) -> None:
+        self.forces.append(ForceReport(self.sent_ns, f.vector("ForceX", "ForceY", "ForceZ"), f.choice("ForceLink"),
+                                       f.flag("ForceUnobservable"), f.flag("ForceUnreliable"),
+                                       f.value("ForceCondition")))
+
+    def _location(self, f: _ReportFields) -> None:
+        self.locations.append(LocationReport(self.sent_ns, f.vector("LocationX", "LocationY", "LocationZ"),
+                                             f.choice("LocationLink"), f.choice("LocationSource"),
+                                             f.integer("LocationIndex"), f.flag("LocationValid")))
+
+    def _stiffness(self, f: _ReportFields) -> None:
+        self.stiffnesses.append(StiffnessReport(self.sent_ns, f.value("StiffnessObject"), f.value("StiffnessTotal"),
+                                                f.choice("StiffnessClass"), f.flag("StiffnessDangerous"),
+                                                f.value("StiffnessConfidence")))

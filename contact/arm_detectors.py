@@ -104,14 +104,21 @@ class ArmEstimator:
 
 @register_detector("torque", robots=("arm",))
 class JointTorqueTest(Detector):
-    """Paper 2's contact test: the largest joint's |τ_g(q̂) − τ_meas| against its tracked bias [N·m]."""
+    """Paper 2's contact test, |τ_g(q̂) − τ_meas| against its tracked bias, on every joint at its own resolution: the
+    largest |r_i| · LSB_4/LSB_i [N·m as joint 4 reads it], so the threshold is paper 2's ε4 and the coarser
+    shoulder sensors (10.8 and 9.0 mN·m against 4.3) get proportionally more room."""
 
     unit = "N.m"
+
+    def __init__(self, preset: Preset, threshold: float | None = None):
+        super().__init__(preset, threshold)
+        lsb = preset.model.torque_lsb
+        self._scale = np.array([lsb[-1] / value for value in lsb])
 
     def _evaluate(self, state: ArmState) -> float:
         if not (state.valid and state.settled):
             return NAN
-        return float(np.max(np.abs(state.residual)))
+        return float(np.max(np.abs(state.residual) * self._scale))
 
 
 @register_detector("torque_rate", robots=("arm",))

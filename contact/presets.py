@@ -12,6 +12,7 @@ from types import MappingProxyType
 from typing import Any
 
 from buscontract.events import detector_ids
+from contact.arm_control import ArmControl
 from contact.arm_model import ArmModel
 
 PRESET_DIR = Path(__file__).with_name("presets")
@@ -85,6 +86,7 @@ class OctArmModel:
 
 
 MODEL_TYPES: dict[str, type] = {"tendril": TendrilModel, "octarm": OctArmModel, "arm": ArmModel}
+CONTROL_TYPES: dict[str, type] = {"arm": ArmControl}     # robots whose node's controller reads a [control] table
 
 
 @dataclass(frozen=True)
@@ -127,6 +129,7 @@ class Preset:
     model: TendrilModel | OctArmModel | ArmModel
     settings: Settings
     thresholds: Mapping[str, float]
+    control: Any = None                   # the controller's gains ([control]; robots of CONTROL_TYPES)
 
     def threshold(self, detector: str) -> float:
         if detector not in self.thresholds:
@@ -177,6 +180,15 @@ _MODEL_CHECKS: dict[str, tuple[typing.Callable[[Any], bool], str]] = {
 }
 
 
+_CONTROL_CHECKS: dict[str, tuple[typing.Callable[[Any], bool], str]] = {
+    **{name: (lambda v: all(x >= 0.0 for x in v), "every value must be >= 0")
+       for name in ("stiffness", "damping", "link_damping")},
+    **{name: (lambda v: all(x > 0.0 for x in v), "every value must be > 0")
+       for name in ("safe_admittance", "hard_admittance")},
+    **{name: (lambda v: v > 0.0, "must be > 0") for name in ("max_speed", "max_acceleration")},
+}
+
+
 def preset_file(robot: str) -> Path:
     return PRESET_DIR / f"{robot}.toml"
 
@@ -187,14 +199,15 @@ def load_preset(robot: str, name: str, path: Path | str | None = None) -> Preset
         raise ValueError(f"unknown robot {robot!r} for presets (known: {', '.join(MODEL_TYPES)})")
     path = Path(path) if path is not None else preset_file(robot)
     data = _read(path)
-    _only_keys(path, "", data, {"model", "settings", "presets"})
+    _only_keys(path, "", data, {"model", "settings", "presets"} | ({"control"} if robot in CONTROL_TYPES else set()))
     presets = _table(path, "presets", data.get("presets"))
     if name not in presets:
         raise ValueError(f"{path}: unknown preset {name!r} (available: {', '.join(sorted(presets)) or 'none'})")
     where = f"presets.{name}"
     entry = _table(path, where, presets[name])
     setting_names = {f.name for f in fields(Settings)}
-    _only_keys(path, where, entry, {"description", "thresholds", "model"} | setting_names)
+    _only_keys(path, where, entry, {"description", "thresholds", "model"} | setting_names
+               | ({"control"} if robot in CONTROL_TYPES else set()))
     base = _table(path, "settings", data.get("settings"))
     _build(path, Settings, base, dict.fromkeys(base, "settings"), _SETTING_CHECKS, "settings")   # complete alone
     merged = {**base, **{k: v for k, v in entry.items() if k in setting_names}}
@@ -211,7 +224,18 @@ def load_preset(robot: str, name: str, path: Path | str | None = None) -> Preset
     if not isinstance(description, str):
         raise ValueError(f"{path}: {where}.description: must be a string")
     thresholds = _thresholds(path, robot, f"{where}.thresholds", entry.get("thresholds", {}))
-    return Preset(robot, name, description, path, model, settings, thresholds)
+    control = _control(path, robot, where, data, entry)
+    return Preset(robot, name, description, path, model, settings, thresholds, control)
+
+
+def _control(path: Path, robot: str, where: str, data: Mapping[str, Any], entry: Mapping[str, Any]) -> Any:
+    """The [control] table with the preset's own `control` overrides (None for a robot without one)."""
+    if robot not in CONTROL_TYPES:
+        return None
+    base = _table(path, "control", data.get("control"))
+    overrides = _table(path, f"{where}.control", entry.get("control", {}))
+    sources = {**dict.fromkeys(base, "control"), **dict.fromkeys(overrides, f"{where}.control")}
+    return _build(path, CONTROL_TYPES[robot], {**base, **overrides}, sources, _CONTROL_CHECKS, "control")
 
 
 def _read(path: Path) -> dict[str, Any]:

@@ -18,10 +18,11 @@ class DetectorBank:
     """Estimator + detectors + event logic. Onsets are available at once (`onsets`), for a controller that reacts;
     events are reported when they close (`take_events`), stamped with their onset and carrying their peak."""
 
-    def __init__(self, preset: Preset):
+    def __init__(self, preset: Preset, estimator=None):
         self.preset = preset
         self.model = preset.model
-        self.estimator = find_continuum_robot(preset.robot).estimator(preset)
+        # a continuum robot's estimator by default; another robot's node brings its own (the same update/state)
+        self.estimator = estimator if estimator is not None else find_continuum_robot(preset.robot).estimator(preset)
         self.detectors = build_detectors(preset)
         self.logic = {name: EventLogic.for_detector(detector, preset) for name, detector in self.detectors.items()}
         self.state = self.estimator.state
@@ -31,7 +32,8 @@ class DetectorBank:
         self._onsets: list[tuple[str, float]] = []
 
     @classmethod
-    def from_preset(cls, robot: str, name: str, thresholds: dict[str, float] | None = None) -> "DetectorBank":
+    def from_preset(cls, robot: str, name: str, thresholds: dict[str, float] | None = None,
+                    estimator_type=None) -> "DetectorBank":
         preset = load_preset(robot, name)
         if thresholds:
             unknown = set(thresholds) - set(preset.thresholds)
@@ -39,18 +41,18 @@ class DetectorBank:
                 raise ValueError(f"preset {name!r} runs no detector {', '.join(sorted(unknown))} "
                                  f"(it runs {', '.join(preset.thresholds)})")
             preset = replace(preset, thresholds={**preset.thresholds, **{k: float(v) for k, v in thresholds.items()}})
-        return cls(preset)
+        return cls(preset, None if estimator_type is None else estimator_type(preset))
 
     def thresholds(self) -> dict[str, float]:
         return dict(self.preset.thresholds)
 
     # --- per sample ------------------------------------------------------------------------------------------
 
-    def update(self, t_ns: int, lengths, efforts) -> None:
-        """One sample (length changes dL [m] and the tensions [N] or pressures [Pa]; None where the frame was not
-        usable)."""
+    def update(self, t_ns: int, lengths, efforts, **options) -> None:
+        """One sample (length changes dL [m] and the tensions [N] or pressures [Pa]; the arm's torques and motor
+        angles; None where the frame was not usable); `options` go to the estimator."""
         t = t_ns * 1e-9
-        state = self.estimator.update(t, lengths, efforts)
+        state = self.estimator.update(t, lengths, efforts, **options)
         for name, detector, logic, directed in self._pipeline:
             value = detector.update(state)
             was_active = logic.active

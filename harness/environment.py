@@ -28,6 +28,19 @@ def slots_needed(plan: Plan) -> SlotNeeds:
     return total
 
 
+def assign_slots(models: Sequence[ObstacleModel]) -> tuple[list[ObstacleModel], list[ObstacleModel]]:
+    """Give each model its first half-space and sphere slot, in plan order; returns the model owning each used
+    half-space slot and each used sphere slot (slot k at index k - 1), so a slot's truth leads back to its object."""
+    half_spaces: list[ObstacleModel] = []
+    spheres: list[ObstacleModel] = []
+    for model in models:
+        needs = type(model).needs(model.spec)
+        model.first_half_space, model.first_sphere = len(half_spaces), len(spheres)
+        half_spaces += [model] * needs.half_spaces
+        spheres += [model] * needs.spheres
+    return half_spaces, spheres
+
+
 def pulse_site(pulse: PulseImpact, robot: Robot) -> int:
     """The 1-based site a pulse acts on (its `where`, default the robot's `impact_site` or first site)."""
     return robot.site_index(pulse.where if pulse.where is not None else robot.default_site)
@@ -50,12 +63,7 @@ class Environment:
                                  [0.0] * interface.spheres.count)
         self._half_space_base = interface.pulses.count * _PULSE_FIELDS
         self._sphere_base = self._half_space_base + interface.half_spaces.count * _HALF_SPACE_FIELDS
-        half_spaces = spheres = 0
-        for model in self.models:
-            needs = type(model).needs(model.spec)
-            model.first_half_space, model.first_sphere = half_spaces, spheres
-            half_spaces += needs.half_spaces
-            spheres += needs.spheres
+        assign_slots(self.models)
 
     def observe(self, values: Sequence[float]) -> None:
         """The plant's truth after a step, in `reaction_names` order."""

@@ -7,7 +7,9 @@ import re
 from dataclasses import dataclass
 from typing import Callable
 
-from buscontract.events import DetectorTraits
+from buscontract.contract import diag_signals, load_database
+from buscontract.events import (FORCE_REPORT, LOCATION_REPORT, STIFFNESS_REPORT, DetectorTraits, detector_ids,
+                                detector_traits)
 
 TIMING_PREFIX = "timing."
 DETECTOR_METRICS = {
@@ -17,6 +19,7 @@ DETECTOR_METRICS = {
 SEPARATION_METRICS = {"separation": "1"}                  # for detectors whose output the diag channel carries
 FORCE_METRICS = {"force_error": "N"}              # for detectors whose events carry a force estimate
 DIRECTION_METRICS = {"direction_error": "rad"}    # for detectors whose events carry a direction
+SURFACE_GOAL = "surface_follow"   # the operator goal whose `force` parameter is a contact-force setpoint [N]
 _DETECTOR_METRIC = re.compile(r"^(?P<detector>[a-z_0-9]+)\.(?P<quantity>[a-z_0-9]+)$")
 
 
@@ -32,6 +35,7 @@ class MetricSources:
     has_obstacles: bool
     has_actuators: bool
     diag_detectors: tuple[str, ...] = ()  # detectors whose per-sample output the contract's diag channel carries
+    goal: str = ""                        # the operator's goal (the plan's [operator] goal)
 
 
 Producer = Callable[[MetricSources], dict[str, str]]
@@ -94,6 +98,42 @@ def _dut_reports(sources: MetricSources) -> dict[str, str]:
     return {}
 
 
+@producer("force_estimates")
+def _force_estimates(sources: MetricSources) -> dict[str, str]:
+    """The DUT's force reports against the truth force on the site they name (harness.estimates)."""
+    if sources.has_dut and FORCE_REPORT in sources.messages:
+        return {"force.error": "N", "force.relative_error": "1", "force.direction_error": "rad",
+                "force.reports": "1"}
+    return {}
+
+
+@producer("location_estimates")
+def _location_estimates(sources: MetricSources) -> dict[str, str]:
+    if sources.has_dut and LOCATION_REPORT in sources.messages:
+        return {"contact.location_error": "m", "contact.location_reports": "1"}
+    return {}
+
+
+@producer("stiffness_estimates")
+def _stiffness_estimates(sources: MetricSources) -> dict[str, str]:
+    """Against the stiffness of the plan's object the robot touches: only with objects."""
+    if sources.has_dut and sources.has_obstacles and STIFFNESS_REPORT in sources.messages:
+        return {"stiffness.relative_error": "1", "stiffness.class_correct": "1", "stiffness.reports": "1"}
+    return {}
+
+
+@producer("interaction")
+def _interaction(sources: MetricSources) -> dict[str, str]:
+    """How the DUT's control meets the plan's objects, from the plant's truth (harness.interaction): for a DUT that
+    reports forces, i.e. one that acts on contact forces."""
+    out: dict[str, str] = {}
+    if sources.has_dut and sources.has_obstacles and FORCE_REPORT in sources.messages:
+        out.update({"admittance.peak_force": "N", "admittance.force_oscillation": "1", "admittance.penetration": "m"})
+    if sources.has_dut and sources.has_obstacles and sources.goal == SURFACE_GOAL:
+        out["surface.normal_force_error"] = "1"
+    return out
+
+
 @producer("golden")
 def _golden(sources: MetricSources) -> dict[str, str]:
     return {"golden.max_deviation": "1"} if sources.has_golden else {}
@@ -119,5 +159,15 @@ def metric_unit(name: str) -> str | None:
     return None
 
 
-_EVERYTHING = MetricSources((), DetectorTraits(), frozenset({"ObstacleMapEntry", "SensorFrameStatus"}), True, True,
-                            True, True)
+def metric_sources(plan, robot, has_dut: bool, has_actuators: bool) -> MetricSources:
+    """What a plan's runs compute metrics from: its robot's contract, its obstacles, golden file and goal, whether
+    a DUT takes part and whether the robot has actuators (the loader's and the result's one description)."""
+    return MetricSources(tuple(detector_ids(robot.contract)), detector_traits(robot.contract),
+                         frozenset(m.name for m in load_database(robot.contract).messages), has_dut,
+                         plan.golden is not None, bool(plan.obstacle), has_actuators,
+                         tuple(diag_signals(robot.contract)), plan.operator.goal)
+
+
+_EVERYTHING = MetricSources((), DetectorTraits(), frozenset({"ObstacleMapEntry", "SensorFrameStatus", FORCE_REPORT,
+                                                             LOCATION_REPORT, STIFFNESS_REPORT}), True, True,
+                            True, True, goal=SURFACE_GOAL)

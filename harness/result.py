@@ -15,10 +15,12 @@ from typing import Any
 from buscontract.contract import dbc_path, diag_signals
 from buscontract.events import detector_ids, detector_traits
 from harness import golden
-from harness.environment import obstacle_models
+from harness.environment import assign_slots, obstacle_models
+from harness.estimates import SiteTruth, force_errors, location_errors, stiffness_scores
+from harness.interaction import SETPOINT_PARAMETER, force_oscillation, normal_force_error, peak_force, penetration
 from harness.separation import detector_separations
 from harness.measurements import Measurement, judge
-from harness.metrics import metric_unit
+from harness.metrics import available_metrics, metric_sources, metric_unit
 from harness.plan.loaded import LoadedPlan
 from harness.plant import PROJECT_ROOT, find_fmu
 from harness.scoring import score_all
@@ -123,7 +125,36 @@ def compute_metrics(loaded: LoadedPlan, record) -> tuple[dict[str, float], list[
     if map_error is not None:
         metrics["map.error"] = map_error
         metrics["map.entries"] = float(len(record.map_entries))
+    if record.traces:
+        metrics.update(_estimate_metrics(loaded, record, episodes))
     return metrics, events
+
+
+def _estimate_metrics(loaded: LoadedPlan, record, episodes) -> dict[str, float]:
+    """The DUT's force, location and stiffness estimates against the truth, and the interaction figures: every one
+    a producer offers for this run (its DUT, contract, objects and goal), null where the run gave nothing to score."""
+    plan, robot = loaded.plan, loaded.robot
+    offered = available_metrics(metric_sources(plan, robot, record.dut_info.get("node", plan.dut.node) != "none",
+                                               bool(record.safety)))
+    step, traces, out = plan.plan.step, record.traces, {}
+    if "force.error" in offered or "contact.location_error" in offered:
+        sites = SiteTruth(traces, robot.sites)
+        if "force.error" in offered:
+            out.update(force_errors(record.forces, sites, episodes, step))
+        if "contact.location_error" in offered:
+            out.update(location_errors(record.locations, sites, episodes, step))
+    if "stiffness.class_correct" in offered:
+        half_spaces, spheres = assign_slots(obstacle_models(plan))
+        out.update(stiffness_scores(record.stiffnesses, traces, step, half_spaces, spheres))
+    if "admittance.peak_force" in offered:
+        out["admittance.peak_force"] = peak_force(traces)
+        out["admittance.force_oscillation"] = force_oscillation(traces, episodes)
+        out["admittance.penetration"] = penetration(traces, plan, robot, loaded.interface)
+    if "surface.normal_force_error" in offered:
+        setpoint = plan.operator.parameters.get(SETPOINT_PARAMETER)
+        out["surface.normal_force_error"] = normal_force_error(
+            traces, episodes, float(setpoint) if isinstance(setpoint, (int, float)) else math.nan)
+    return {name: value for name, value in out.items() if name in offered}
 
 
 def _map_error(plan, entries: dict) -> float | None:

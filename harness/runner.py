@@ -73,6 +73,10 @@ class RunRecord:
     dut_info: dict[str, Any]
     timing: dict[str, Any]            # wall-clock figures, and `path`: where each part of the step ran
     artifacts: dict[str, str] = field(default_factory=dict)
+    # the DUT's estimate reports, each stamped with the SYNC time of the step that sent it (buscontract.events)
+    forces: list = field(default_factory=list)
+    locations: list = field(default_factory=list)
+    stiffnesses: list = field(default_factory=list)
 
 
 def _sensor_faults(plan: Plan) -> list[SensorFault]:
@@ -305,7 +309,7 @@ class Run:
         if self.dut is not None:
             self.dut.step(t_ns + self.phase_ns)
         rig.wait_for_heartbeat(sync_counter, t_ns + self.phase_ns)
-        self._observe()
+        self._observe(t_ns)
         self._record_row(n, t_ns, diag=True)
         self.environment.write_inputs(t_ns / NS_PER_S, self.binding.inputs)
         self.binding.step(t_ns / NS_PER_S, self.h_ns / NS_PER_S)
@@ -313,9 +317,12 @@ class Run:
         for observer in self.observers:
             getattr(observer, "stepped", _ignore)(self, n, t_ns)
 
-    def _observe(self) -> None:
+    def _observe(self, t_ns: int) -> None:
         diag_id = self.diag_codec.frame_id if self.diag_codec is not None else None
         main, diag = self.rig.observed_frames()
+        # Which DUT step sent what is observed now: on the lockstep bus the DUT's frames of step n are delivered
+        # when the bus advances into step n + 1; an external DUT's arrive before its heartbeat of this step.
+        self.events.sent_ns = t_ns if self.rig.external else max(0, t_ns - self.h_ns)
         for arbitration_id, flags, data in main:
             if not flags & ERROR:
                 self.events.feed(arbitration_id, data)
@@ -367,7 +374,8 @@ class Run:
         return RunRecord(self.plan.plan.name, error, self.plan.plan.duration, steps_done, traces,
                          self._detections(), dict(self.events.map),
                          self._bus_stats(), {**self._safety(), **self._dut_reports()}, self._dut_info(), timing,
-                         artifacts)
+                         artifacts, list(self.events.forces), list(self.events.locations),
+                         list(self.events.stiffnesses))
 
     def _detections(self):
         from harness.scoring import Detection

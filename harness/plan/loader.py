@@ -15,15 +15,14 @@ from pydantic import ValidationError
 
 from harness.obstacles import OBSTACLE_KINDS
 
-from buscontract.contract import ContractError, diag_signals, load_database
-from buscontract.events import detector_ids, detector_traits
+from buscontract.contract import ContractError, load_database
 from buscontract.goals import GoalError, goal_messages
 from harness import rigbus
 from harness.bus.faults import BUS_FAULT_KINDS
 from harness.bus.mapping import MappingError, load_mapping
 from harness.environment import obstacle_models, pulse_site, slots_needed
 from harness.obstacles.plate import PlateImpact
-from harness.metrics import TIMING_PREFIX, MetricSources, available_metrics
+from harness.metrics import TIMING_PREFIX, MetricSources, available_metrics, metric_sources
 from harness.plan.fields import key_text
 from harness.plan.loaded import LoadedPlan
 from harness.plan.schema import Plan
@@ -189,10 +188,7 @@ def check_plan(plan: Plan, source: str, golden_must_exist: bool = True) -> tuple
     _check_obstacles(plan, robot, interface, fail)
     _check_input_ranges(plan, robot, variables, fmu.stem, fail)
     _check_faults(plan, robot, channels, {m.name for m in database.messages}, fail)
-    sources = MetricSources(tuple(detector_ids(robot.contract)), detector_traits(robot.contract),
-                            frozenset(m.name for m in database.messages), plan.dut.node != "none",
-                            plan.golden is not None, bool(plan.obstacle), bool(mapping.actuators),
-                            tuple(diag_signals(robot.contract)))
+    sources = metric_sources(plan, robot, plan.dut.node != "none", bool(mapping.actuators))
     _check_expectations(plan, sources, fail)
     _check_golden(plan, source, variables, channels, robot, golden_must_exist, fail)
     _check_start_inputs(plan, variables, mapping, fmu.stem, fail)

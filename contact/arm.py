@@ -1,0 +1,371 @@
+"""`contact.arm:ArmNode` — the DUT for the torque-sensing arm (paper 2): it sees only the bus. Each step (on SYNC) it
+checks and decodes the joint torques, motor angles and skin frames and the goals; detects contacts (`torque`,
+`torque_rate`, `mo`), locates them on the skin, estimates the force vector and the object's stiffness during the
+contact transition, and drives the motors: PD with gravity compensation in free motion, paper 2's admittance on
+contact. It sends the torque commands, contact events, force, location, stiffness, mode, diagnostics, heartbeat
+and version. Runs in-process under the rig or as its own process: `python -m contact.arm --bus hub`."""
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from typing import Any
+
+import can
+import numpy as np
+
+from buscontract.codec import CodecError, codecs_for
+from buscontract.contract import detector_flags, diag_signals
+from buscontract.dutprocess import run_dut_process
+from buscontract.e2e import E2EChecker, E2ESender, FrameStatus
+from buscontract.events import ContactEvent, EventEncoder, FrameStatusCounts
+from buscontract.frames import BRS, ERROR, FD, codec_flags, frame_io
+from buscontract.goals import goal_message_names
+from buscontract.sync import Heartbeat, SyncConvention
+from contact.arm_control import ArmController
+from contact.arm_detectors import ArmEstimator
+from contact.arm_force import estimate_force
+from contact.arm_model import FOREARM, JOINTS
+from contact.sensing import DetectorBank
+from contact.stiffness import MATERIAL_CLASSES, StiffnessEstimate, StiffnessEstimator, StiffnessModel
+from contact.tactile import SkinGeometry, find_contacts
+
+VERSION = (0, 1, 0)
+CONTRACT = "arm"
+CONTRACT_VERSION = (1, 0)
+EVENT_SPACING_NS = 10_000_000       # the contract's minimum interval between contact events
+REPORT_NS = 10_000_000              # ContactForce while in contact, and the skin's period
+LOCATION_SPACING_NS = 2_000_000     # ContactLocation: at most one frame per 2 ms
+GUARD_SAMPLES = 12                  # after a bad or missing sensor frame, no event for this many samples
+STARTUP_S = 0.5                     # no contact is reported before the brakes are off and the bias tracker settled
+ESTIMATION_TIMEOUT_S = 0.05         # s: the longest the stiff PD presses on after a detection for the estimate
+SKIN_FLOOR = 0.15                   # N: a taxel below is noise (half a count rms; 4 counts are 0.157 N)
+STIFFNESS_JOINT = 3                 # paper 2 estimates on joint 4 (0-based 3), the one its pose loads
+MODE_IDS = {"idle": 0, "hold": 1, "move_to": 2, "trajectory": 3, "surface_follow": 4, "contact": 5,
+            "estimation": 6, "admittance": 7, "safe_stop": 8, "fault": 9, "free_motion": 10}
+SENSOR_MESSAGES = ("JointTorques", "MotorAngles", "SkinTaxels1", "SkinTaxels2")
+LINK_IDS = {"upper_arm": 1, "forearm": 2}
+
+
+class ArmNode:
+    version = VERSION
+    contract_version = CONTRACT_VERSION
+
+    def __init__(self, bus: can.BusABC, diag: can.BusABC | None = None, preset: str | None = None,
+                 config: dict[str, Any] | None = None):
+        self.bus, self.diag = bus, diag
+        self._send_frame, self._drain_frames = frame_io(bus)
+        self._send_diag_frame = frame_io(diag)[0] if diag is not None else None
+        config = dict(config or {})
+        unknown = set(config) - {"thresholds", "robot"}
+        if unknown:
+            raise ValueError(f"ArmNode: unknown config key(s) {', '.join(sorted(unknown))} (known: robot, "
+                             f"thresholds)")
+        if config.get("robot", CONTRACT) != CONTRACT:
+            raise ValueError(f"ArmNode: config.robot = {config['robot']!r}: this node drives the arm only")
+        self.bank = DetectorBank.from_preset(CONTRACT, preset or "paper2", config.get("thresholds"), ArmEstimator)
+        self.thresholds = self.bank.thresholds()
+        self.model, self.preset = self.bank.preset.model, self.bank.preset
+        self.sample_time = self.preset.settings.sample_time
+        self.controller: ArmController | None = None        # built at the first sample: it starts where the arm is
+        self.stiffness = StiffnessEstimator(StiffnessModel(joint_stiffness=self.model.K_r,
+                                                           torque_lsb=self.model.torque_lsb[STIFFNESS_JOINT]))
+        self.skin = SkinGeometry(link_radius=self.model.link_radius)
+        self.weights = [lsb ** -2 for lsb in self.model.torque_lsb]
+        self._wire()
+        self.sync: Any = None
+        self.frames = Counter()
+        self.missing_frames = 0
+        self.unreadable = Counter()
+        self._guard = GUARD_SAMPLES
+        self._torques = self._angles = None
+        self._previous_angles: list[float] | None = None
+        self._taxels = [0.0] * self.skin.taxel_count
+        self._skin_fresh = False
+        self.contacts: tuple = ()                     # the skin's contacts at the last skin frame
+        self.phase = "free"                           # free -> estimation -> admittance (MODE_IDS)
+        self._detected_at = 0.0
+        self.estimate: StiffnessEstimate | None = None
+        self._queued_events: deque[ContactEvent] = deque()
+        self._locations: deque[tuple] = deque()
+        self._last_event_ns: int | None = None
+        self._last_location_ns: int | None = None
+        self._last_mode: int | None = None
+        self.stopped, self.enabled = False, True
+        self.events_sent = 0
+
+    def _wire(self) -> None:
+        codecs = codecs_for(CONTRACT, strict=False)
+        self.codecs = codecs
+        self.sync_convention = SyncConvention.for_robot(CONTRACT)
+        self.checkers = {codecs[name].frame_id: (name, E2EChecker(codecs[name])) for name in SENSOR_MESSAGES}
+        goals = goal_message_names(CONTRACT)
+        self.goal_names = goals
+        self.goal_ids = {codecs[message].frame_id: goal for goal, message in goals.items()}
+        self.trajectory_checker = E2EChecker(codecs[goals["trajectory"]])
+        self.trajectory_period = codecs[goals["trajectory"]].message.cycle_time * 1e-3
+        self.estop_checker = E2EChecker(codecs[goals["estop"]])
+        self.command = E2ESender(codecs["TorqueCommand"])
+        self._command_flags = codec_flags(self.command.codec)
+        self.events = EventEncoder(CONTRACT)
+        self.report_codecs = {name: codecs[name] for name in ("ContactForce", "ContactLocation",
+                                                             "StiffnessEstimate")}
+        self.diag_codec = codecs_for(CONTRACT, diag=True, strict=False)["DetectorOutputs"] if self.diag else None
+        if self.diag_codec is not None:
+            self._diag_order = self._diag_layout()
+        self.mode_codec, self.version_codec = codecs["ControllerMode"], codecs["Version"]
+
+    # --- receiving -------------------------------------------------------------------------------------------
+
+    def _receive(self, frame_id: int, data: bytes) -> None:
+        try:
+            if frame_id == self.sync_convention.sync.frame_id:
+                self.sync = self.sync_convention.decode_sync(data)
+            elif frame_id in self.checkers:
+                self._sensor_frame(frame_id, data)
+            elif frame_id in self.goal_ids:
+                self._goal(self.goal_ids[frame_id], data)
+        except CodecError as error:
+            self.unreadable[str(error).split(":", 1)[0]] += 1
+
+    def _sensor_frame(self, frame_id: int, data: bytes) -> None:
+        name, checker = self.checkers[frame_id]
+        check = checker.check(data)
+        self.frames[(name, check.status.value)] += 1
+        if check.status is not FrameStatus.OK:
+            self._guard = GUARD_SAMPLES
+            self.missing_frames += check.lost
+            if not check.usable:
+                return
+        values = checker.codec.decode(data)[:len(checker.codec.signal_names) - 2]
+        if name == "JointTorques":
+            self._torques = list(values)
+        elif name == "MotorAngles":
+            self._angles = list(values)
+        else:                                     # a skin half: taxels 1-30 or 31-60
+            first = 0 if name == "SkinTaxels1" else len(values)
+            self._taxels[first:first + len(values)] = [v if math.isfinite(v) else 0.0 for v in values]
+            self._skin_fresh = True
+
+    def _goal(self, goal: str, data: bytes) -> None:
+        codec = self.codecs[self.goal_names[goal]]
+        if goal == "estop":
+            if self.estop_checker.check(data).usable and codec.decode(data)[0] >= 0.5:
+                self.stopped = True
+            return
+        if goal == "trajectory" and not self.trajectory_checker.check(data).usable:
+            return
+        values = codec.decode(data)
+        if goal == "enable":
+            self.enabled = bool(values[0])
+            return
+        if self.controller is None:
+            return                                 # no sample yet: the goal's start is unknown
+        now = self._now_s()
+        if goal in ("hold", "move_to", "trajectory"):
+            self._leave_contact()
+        if goal == "hold":
+            self.controller.goal.hold(values[:JOINTS], now)
+        elif goal == "move_to":
+            self.controller.goal.move_to(values[:JOINTS], values[JOINTS], now)
+        elif goal == "trajectory":
+            self.controller.goal.trajectory_point(values[:JOINTS], now, self.trajectory_period)
+
+    def _now_s(self) -> float:
+        return self.sync.time_ns / 1e9 if self.sync is not None else 0.0
+
+    # --- the step --------------------------------------------------------------------------------------------
+
+    def step(self, now_ns: int) -> None:
+        self._torques = self._angles = None
+        self._skin_fresh = False
+        for frame_id, flags, data in self._drain_frames():
+            if not flags & ERROR:
+                self._receive(frame_id, data)
+        if self.sync is None:
+            return
+        t_ns = self.sync.time_ns
+        usable = self._torques is not None and self._angles is not None
+        self.bank.update(t_ns, self._torques, self._angles, in_contact=self.phase != "free")
+        state = self.bank.state
+        if usable and state.valid:
+            if self.controller is None:
+                self.controller = ArmController(self.model, self.preset.control, self.sample_time,
+                                                state.link_angles)
+                self._guard = round(STARTUP_S / self.sample_time)
+            self._detect(t_ns, state)
+        else:
+            self._guard = GUARD_SAMPLES
+        if self._skin_fresh:
+            self._locate(t_ns, state)
+        self._command(t_ns, state, usable)
+        self._report(t_ns, state)
+
+    def _detect(self, t_ns: int, state) -> None:
+        t = t_ns * 1e-9
+        lever = self._lever()
+        if self.phase != "admittance":
+            # k_i from the torque the object puts against the joint's motion and the motor's travel into it
+            # (paper 2: the encoder's Δθ); both positive whichever way the joint turns
+            _, rate = self.controller.goal.at(t)
+            sense = 1.0 if rate[STIFFNESS_JOINT] >= 0.0 else -1.0
+            estimate = self.stiffness.update(t, -sense * float(state.residual[STIFFNESS_JOINT]),
+                                             sense * float(self._angles[STIFFNESS_JOINT]), lever)
+            if estimate is not None:
+                self.estimate = estimate
+        if self._guard > 0:
+            self._guard -= 1
+            self.bank.discard_events()
+            return
+        if self.bank.onsets() and self.phase == "free":
+            self.phase, self._detected_at = "estimation", t   # the stiff PD keeps moving through the transition
+        if self.phase == "estimation" and (self.estimate is not None or t - self._detected_at > ESTIMATION_TIMEOUT_S):
+            self.phase = "admittance"
+            self.controller.contact(t)
+            self.controller.comply(None if self.estimate is None else self.estimate.dangerous)
+            if self.estimate is not None:
+                self._send_stiffness(self.estimate)
+        self._queued_events.extend(self.bank.take_events())
+
+    def _lever(self) -> float | None:
+        """P_C: the strongest skin contact's distance from the elbow along the forearm (None: the skin sees none)."""
+        return self.contacts[0].along if self.contacts else None
+
+    def _leave_contact(self) -> None:
+        self.phase = "free"
+        self.estimate = None
+        self.stiffness.reset()
+        self.controller.free()
+
+    def _locate(self, t_ns: int, state) -> None:
+        try:
+            self.contacts = find_contacts(self._taxels, self.skin, SKIN_FLOOR)
+        except ValueError:
+            self.contacts = ()
+            return
+        if not state.valid:
+            return
+        frames = self.bank.estimator.kinematics.frames(state.link_angles)
+        rotation, origin = frames[FOREARM][:3, :3], frames[FOREARM][:3, 3]
+        for index, contact in enumerate(self.contacts[:7]):
+            point = rotation @ np.asarray(contact.point) + origin
+            self._locations.append((*point, LINK_IDS["forearm"], 0, index, 1))
+
+    # --- commanding ------------------------------------------------------------------------------------------
+
+    def _command(self, t_ns: int, state, usable: bool) -> None:
+        if self.stopped:
+            return                                 # the plant's safe state takes over (brakes, no torque)
+        if not usable or self.controller is None or not state.valid:
+            self._send(self.command.codec.frame_id, self.command.encode([0.0] * JOINTS + [1.0] * JOINTS),
+                       self._command_flags)       # nothing to act on yet: keep the brakes on
+            return
+        angles = self._angles
+        previous = self._previous_angles or angles
+        motor_rates = [(a - b) / self.sample_time for a, b in zip(angles, previous)]
+        self._previous_angles = angles
+        if not self.enabled and self.controller.goal.kind != "hold":
+            self.controller.goal.hold(state.link_angles, t_ns * 1e-9)
+        torques = self.controller.command(t_ns * 1e-9, angles, motor_rates, state.link_rates, state.residual)
+        self._send(self.command.codec.frame_id, self.command.encode(torques + [0.0] * JOINTS), self._command_flags)
+
+    # --- reporting -------------------------------------------------------------------------------------------
+
+    def _report(self, t_ns: int, state) -> None:
+        if self._queued_events and (self._last_event_ns is None or t_ns - self._last_event_ns >= EVENT_SPACING_NS):
+            for frame_id, data in self.events.event(self._queued_events.popleft()):
+                self._send(frame_id, data)
+            self._last_event_ns = t_ns
+            self.events_sent += 1
+        if self.phase != "free" and state.valid and t_ns % REPORT_NS == 0:
+            self._send_force(state)
+        if self._locations and (self._last_location_ns is None
+                                or t_ns - self._last_location_ns >= LOCATION_SPACING_NS):
+            self._send_report("ContactLocation", self._locations.popleft())
+            self._last_location_ns = t_ns
+        mode = MODE_IDS[self._mode()]
+        if t_ns % 100_000_000 == 0 or mode != self._last_mode:
+            self._send(self.mode_codec.frame_id, self.mode_codec.encode(
+                (mode, 0, int(self.controller is not None and self.controller.goal.reached))))
+            self._last_mode = mode
+        if t_ns % 100_000_000 == 0:
+            self._send(*self.events.frame_status(self.frame_status()))
+        if t_ns % 1_000_000_000 == 0:
+            self._send(self.version_codec.frame_id, self.version_codec.encode((*CONTRACT_VERSION, *VERSION, 0)))
+        if self.diag is not None:
+            self._send_diag(t_ns, state)
+        heartbeat = Heartbeat(self.sync.counter, ready=True, enabled=self.enabled, fault=self.stopped)
+        self._send(self.sync_convention.heartbeat.frame_id, self.sync_convention.encode_heartbeat(heartbeat))
+
+    def _mode(self) -> str:
+        if self.stopped:
+            return "safe_stop"
+        if self.phase != "free":
+            return self.phase
+        return "idle" if self.controller is None else self.controller.goal.kind
+
+    def _send_force(self, state) -> None:
+        """The force on the forearm at the skin's contact point (paper 2 locates it with the skin)."""
+        if not self.contacts:
+            return
+        kinematics = self.bank.estimator.kinematics
+        jacobian = kinematics.point_jacobian(state.link_angles, FOREARM, self.contacts[0].point)
+        estimate = estimate_force(jacobian, state.residual, self.weights)
+        condition = estimate.condition if math.isfinite(estimate.condition) else 1e30
+        self._send_report("ContactForce", (*estimate.force, condition, LINK_IDS["forearm"],
+                                           int(estimate.unobservable is not None), int(not estimate.reliable)))
+
+    def _send_stiffness(self, estimate: StiffnessEstimate) -> None:
+        k_o = estimate.k_o if math.isfinite(estimate.k_o) else None
+        self._send_report("StiffnessEstimate", (k_o, estimate.k_i, MATERIAL_CLASSES.index(estimate.material),
+                                                int(estimate.dangerous), estimate.confidence))
+
+    def _send_report(self, name: str, values: tuple) -> None:
+        """Physical values into raw ones, clamped into the signal's range; None sends its not-available value."""
+        codec = self.report_codecs[name]
+        raws = []
+        for value, layout in zip(values, codec.layouts):
+            if value is None:
+                raws.append(layout.not_available)
+                continue
+            value = min(max(float(value), layout.minimum), layout.maximum)
+            raws.append(value if layout.is_float else round((value - layout.offset) / layout.scale))
+        self._send(codec.frame_id, codec.encode_raw(raws), codec_flags(codec))
+
+    def frame_status(self) -> FrameStatusCounts:
+        seen = Counter()
+        for (_, status), count in self.frames.items():
+            seen[status] += count
+        return FrameStatusCounts(self.missing_frames, seen[FrameStatus.FROZEN.value],
+                                 seen[FrameStatus.CORRUPTED.value], seen[FrameStatus.WRONG_LENGTH.value])
+
+    def _send_diag(self, t_ns: int, state) -> None:
+        detectors = [self.bank.detectors.get(d) for d in diag_signals(CONTRACT)]
+        external = list(state.residual) if state.valid else [math.nan] * JOINTS
+        sources = [self.sync.counter, int(t_ns), *external]
+        sources.extend([math.nan if d is None else d.value for d in detectors])
+        sources.extend([0 if d is None else int(d.above) for d in detectors])
+        codec = self.diag_codec
+        self._send_diag_frame(codec.frame_id, codec.encode_raw([sources[i] for i in self._diag_order]), FD | BRS)
+
+    def _diag_layout(self) -> list[int]:
+        outputs, flags = diag_signals(CONTRACT), detector_flags(CONTRACT)
+        places = {"DiagSyncCounter": 0, "DiagSampleTime": 1, **{f"TauExt{i + 1}": 2 + i for i in range(JOINTS)}}
+        places.update({signal: 2 + JOINTS + k for k, signal in enumerate(outputs.values())})
+        places.update({flags[d]: 2 + JOINTS + len(outputs) + k for k, d in enumerate(outputs)})
+        return [places[name] for name in self.diag_codec.signal_names]
+
+    def _send(self, frame_id: int, data: bytes, flags: int = 0) -> None:
+        self._send_frame(frame_id, data, flags)
+
+
+def main(argv: list[str] | None = None) -> int:
+    def preset_argument(parser) -> None:
+        parser.add_argument("--preset", default="paper2", help="detector preset of contact/presets/arm.toml")
+
+    return run_dut_process("python -m contact.arm", __doc__,
+                           lambda stepper, args, config: ArmNode(stepper, None, args.preset, config),
+                           preset_argument, argv, contract=lambda config: CONTRACT)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,147 @@
+"""The arm's DUT node (contact.arm:ArmNode) through the rig: the arm moves joint 4 at constant speed into a small
+ball of one of paper 2's materials at P_C (a pose that loads joint 4 alone, as in test_arm_physics.py), detects the
+contact by the torque test, estimates the object's stiffness during the transition, yields with the admittance set
+of its class, and reports events, force, location and stiffness on the bus. What is judged here comes from the CAN
+log and the plant's truth, as a user of the rig would read them."""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import can
+import cantools
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import arm_oracle as oracle  # noqa: E402
+from harness.plan.loader import load_plan_data  # noqa: E402
+from harness.runner import RunOptions, run_plan  # noqa: E402
+
+DBC = cantools.database.load_file(str(Path(__file__).resolve().parents[1] / "buscontract" / "dbc" / "arm.dbc"))
+EPOCH = 946684800.0                   # the CAN log's time zero, 2000-01-01
+P_C, BALL = 0.175, 0.01
+FORE = 3
+
+
+def joint_4_only_pose() -> tuple[np.ndarray, np.ndarray]:
+    """The pose of test_arm_physics.py's stiffness test: a force along x4 at 4p = (0, -P_C, 0) loads joint 4 alone."""
+    from scipy.optimize import brentq
+
+    def fold(q4):
+        q = (0.0, 0.0, 0.0, q4)
+        upper = oracle.point(q, 1, [0, 1, 0]) - oracle.point(q, 1, [0, 0, 0])
+        forearm = oracle.point(q, FORE, [0, -1, 0]) - oracle.point(q, FORE, [0, 0, 0])
+        return upper @ forearm + P_C / 0.30
+
+    q4 = brentq(fold, 0.0, math.pi)
+    q = np.array([0.5 * math.pi - q4, 0.0, 0.0, q4])
+    return q, oracle.point(q, FORE, [1, 0, 0]) - oracle.point(q, FORE, [0, 0, 0])
+
+
+def material_plan(material: str, speed: float = 0.1) -> dict:
+    """Joint 4 starts 0.05 rad short of touching and moves on at `speed` from t = 1 s (paper 2 §4.2)."""
+    q, x4 = joint_4_only_pose()
+    centre = oracle.point(q, FORE, [0.03, -P_C, 0.0]) + BALL * x4          # touching at q
+    start, end = q.copy(), q.copy()
+    start[3] -= 0.05
+    end[3] += 0.3
+    return {"plan": {"name": f"arm-{material}", "plant": "arm", "duration": 3.5, "seed": 3},
+            "plant": {"params": {f"q_start_{i + 1}": float(start[i]) for i in range(4)}},
+            "operator": {"goal": "move_to", "q": [float(v) for v in end], "duration": 0.35 / speed, "at": 1.0},
+            "obstacle": [{"kind": "sphere", "material": material, "center": [float(c) for c in centre],
+                          "radius": BALL}],
+            "dut": {"node": "contact.arm:ArmNode", "preset": "paper2"}}
+
+
+def run(material: str, folder: Path):
+    result = run_plan(load_plan_data(material_plan(material), "generated.toml"), RunOptions(out_dir=str(folder)))
+    run_dir = folder / f"arm-{material}"
+    import pyarrow.parquet as pq
+    traces = pq.read_table(run_dir / "traces.parquet").to_pydict()
+    return result, _reports(run_dir), {k: np.asarray(v, dtype=float) for k, v in traces.items()}
+
+
+def _reports(run_dir: Path) -> dict[str, list[tuple[float, dict]]]:
+    """The DUT's reports on the main bus, decoded from the run's CAN log: message -> [(time [s], signals)]."""
+    reports: dict[str, list[tuple[float, dict]]] = {}
+    for frame in can.BLFReader(str(run_dir / "can.blf")):
+        if frame.channel != 1 or frame.arbitration_id < 0x400:
+            continue
+        message = DBC.get_message_by_frame_id(frame.arbitration_id)
+        reports.setdefault(message.name, []).append((frame.timestamp - EPOCH,
+                                                     message.decode(frame.data, decode_choices=True)))
+    return reports
+
+
+@pytest.fixture(scope="module")
+def wood(tmp_path_factory, built_fmus):
+    return run("wood", tmp_path_factory.mktemp("wood"))
+
+
+def test_the_node_detects_the_wood_estimates_it_dangerous_and_yields(wood):
+    result, reports, traces = wood
+    time, force = traces["time"], traces["truth.sphere_1_force"]
+    onset = time[np.flatnonzero(force > 0.05)[0]]
+    (event,) = [value for _, value in reports["ContactEventValue"]]
+    (event_time,) = [value["EventTime"] for _, value in reports["ContactEvent"]]
+    assert event["Detector"] == "torque" and 0.0 <= event_time - onset < 0.03
+    (stiffness,) = [value for _, value in reports["StiffnessEstimate"]]
+    assert stiffness["StiffnessDangerous"] == "dangerous" and stiffness["StiffnessClass"] in ("rubber", "wood")
+    states = [value["ControllerState"] for _, value in reports["ControllerMode"]]
+    order = [s for k, s in enumerate(states) if k == 0 or s != states[k - 1]]
+    assert order == ["hold", "move_to", "estimation", "admittance"]
+    assert force.max() < 5.0 and force[-1] < 0.2 * force.max()             # it stopped and gave way
+
+
+def test_the_force_and_location_reports_match_the_truth(wood):
+    _, reports, traces = wood
+    time = traces["time"]
+    located = 0
+    for t, value in reports["ContactLocation"]:
+        row = int(round(t * 1000)) - 1                                      # the step the report was sent in
+        # a light touch lights one or two taxels (each 22 mm apart), and the skin frame may be 10 ms old: judge
+        # the firm part of the press
+        if traces["truth.sphere_1_force"][row] > 1.2:
+            truth = np.array([traces[f"truth.site_2_point_{a}"][row] for a in "xyz"])
+            reported = np.array([value[f"Location{a}"] for a in "XYZ"])
+            assert value["LocationLink"] == "forearm" and np.linalg.norm(reported - truth) < 0.003
+            located += 1
+    assert located >= 2
+    # the force estimate is quasi-static: while the forearm bounces off the wood it lags (the press test judges it)
+    assert {str(value["ForceLink"]) for _, value in reports["ContactForce"]} == {"forearm"} and time[-1] > 3.0
+
+
+def test_a_force_pressed_on_the_held_forearm_is_reported_within_10_percent_and_10_degrees(tmp_path, built_fmus):
+    """Paper 2 §3: a known force on the forearm (a scripted 4 N push for 1 s at the plant's pulse point, P_C = 0.175 m
+    from the elbow on the skin's middle line) against the arm holding its pose; once the node has yielded and
+    settled, its ContactForce is the push (measured: 4-6 % and 2-3 degrees)."""
+    direction = np.array([0.3, -0.2, -0.93])
+    direction /= np.linalg.norm(direction)
+    plan = {"plan": {"name": "arm-press", "plant": "arm", "duration": 3.5, "seed": 5},
+            "plant": {"params": {"q_start_1": 0.3, "q_start_2": 0.2, "q_start_3": -0.3, "q_start_4": 1.0}},
+            "operator": {"goal": "hold", "q": [0.3, 0.2, -0.3, 1.0]},
+            "impact": [{"t": 1.0, "duration": 1.0, "peak_force": 4.0, "direction": [float(c) for c in direction],
+                        "profile": "rect", "where": "forearm"}],
+            "dut": {"node": "contact.arm:ArmNode", "preset": "paper2"}}
+    run_plan(load_plan_data(plan, "generated.toml"), RunOptions(out_dir=str(tmp_path)))
+    reports = _reports(tmp_path / "arm-press")
+    settled = [value for t, value in reports["ContactForce"] if 1.5 <= t <= 1.95]
+    assert len(settled) > 30
+    errors, angles = [], []
+    for value in settled:
+        reported = np.array([value[f"Force{a}"] for a in "XYZ"])
+        errors.append(np.linalg.norm(reported - 4.0 * direction) / 4.0)
+        angles.append(math.acos(np.clip(reported @ direction / np.linalg.norm(reported), -1.0, 1.0)))
+    assert np.median(errors) < 0.10 and np.median(angles) < math.radians(10.0)
+
+
+@pytest.mark.parametrize("material, dangerous", [("sponge", "safe"), ("rubber_sponge", "safe"),
+                                                 ("rubber", "dangerous"), ("aluminium", "dangerous")])
+def test_each_material_is_classed_safe_or_dangerous(material, dangerous, tmp_path, built_fmus):
+    _, reports, traces = run(material, tmp_path)
+    (stiffness,) = [value for _, value in reports["StiffnessEstimate"]]
+    assert stiffness["StiffnessDangerous"] == dangerous
+    if material == "aluminium":
+        assert stiffness["StiffnessClass"] == "rigid"
