@@ -36,13 +36,14 @@ EVENT_SPACING_NS = 10_000_000       # the contract's minimum interval between co
 REPORT_NS = 10_000_000              # ContactForce while in contact, and the skin's period
 LOCATION_SPACING_NS = 2_000_000     # ContactLocation: at most one frame per 2 ms
 GUARD_SAMPLES = 12                  # after a bad or missing sensor frame, no event for this many samples
-STARTUP_S = 0.5                     # no contact is reported before the brakes are off and the bias tracker settled
+STARTUP_S = 1.0                     # s: no contact is reported before the brakes are off and the bias tracker settled
 ESTIMATION_TIMEOUT_S = 0.05         # s: the longest the stiff PD presses on after a detection for the estimate
 SKIN_FLOOR = 0.15                   # N: a taxel below is noise (half a count rms; 4 counts are 0.157 N)
 STIFFNESS_JOINT = 3                 # paper 2 estimates on joint 4 (0-based 3), the one its pose loads
 MODE_IDS = {"idle": 0, "hold": 1, "move_to": 2, "trajectory": 3, "surface_follow": 4, "contact": 5,
             "estimation": 6, "admittance": 7, "safe_stop": 8, "fault": 9, "free_motion": 10}
 SENSOR_MESSAGES = ("JointTorques", "MotorAngles", "SkinTaxels1", "SkinTaxels2")
+MAX_LOCATIONS = 7                   # contacts ContactLocation can index (LocationIndex 0..6)
 LINK_IDS = {"upper_arm": 1, "forearm": 2}
 
 
@@ -79,6 +80,11 @@ class ArmNode:
         self._guard = GUARD_SAMPLES
         self._torques = self._angles = None
         self._previous_angles: list[float] | None = None
+        self._previous_angles_ns = 0
+        self._last_command: list[float] | None = None
+        self._lost_samples = 0
+        self._pending_goal: tuple[str, tuple] | None = None     # a goal that came before the first sample
+        self._located = 0                                      # contacts in the last ContactLocation round
         self._taxels = [0.0] * self.skin.taxel_count
         self._skin_fresh = False
         self.contacts: tuple = ()                     # the skin's contacts at the last skin frame
@@ -136,12 +142,12 @@ class ArmNode:
             self.missing_frames += check.lost
             if not check.usable:
                 return
-        values = checker.codec.decode(data)[:len(checker.codec.signal_names) - 2]
+        values = _available(checker.codec, data)
         if name == "JointTorques":
-            self._torques = list(values)
+            self._torques = values if all(map(math.isfinite, values)) else None     # a dropout: no sample
         elif name == "MotorAngles":
-            self._angles = list(values)
-        else:                                     # a skin half: taxels 1-30 or 31-60
+            self._angles = values if all(map(math.isfinite, values)) else None
+        else:                                     # a skin half: taxels 1-30 or 31-60 (a dropped taxel reads 0)
             first = 0 if name == "SkinTaxels1" else len(values)
             self._taxels[first:first + len(values)] = [v if math.isfinite(v) else 0.0 for v in values]
             self._skin_fresh = True
@@ -159,10 +165,16 @@ class ArmNode:
             self.enabled = bool(values[0])
             return
         if self.controller is None:
-            return                                 # no sample yet: the goal's start is unknown
+            self._pending_goal = (goal, tuple(values))     # applied at the first sample, where the arm starts
+            return
+        self._apply_goal(goal, values)
+
+    def _apply_goal(self, goal: str, values) -> None:
         now = self._now_s()
-        if goal in ("hold", "move_to", "trajectory"):
+        if goal in ("hold", "move_to"):
             self._leave_contact()
+        elif goal == "trajectory" and self.phase != "free":
+            return                                 # a contact holds the arm; a streamed point does not end it
         if goal == "hold":
             self.controller.goal.hold(values[:JOINTS], now)
         elif goal == "move_to":
@@ -185,13 +197,16 @@ class ArmNode:
             return
         t_ns = self.sync.time_ns
         usable = self._torques is not None and self._angles is not None
-        self.bank.update(t_ns, self._torques, self._angles, in_contact=self.phase != "free")
+        self.bank.update(t_ns, self._torques, self._angles, in_contact=self._holding_bias(),
+                         inertial=self._planned_inertia(t_ns * 1e-9))
         state = self.bank.state
         if usable and state.valid:
             if self.controller is None:
                 self.controller = ArmController(self.model, self.preset.control, self.sample_time,
                                                 state.link_angles)
                 self._guard = round(STARTUP_S / self.sample_time)
+                if self._pending_goal is not None:
+                    self._apply_goal(*self._pending_goal)
             self._detect(t_ns, state)
         else:
             self._guard = GUARD_SAMPLES
@@ -216,7 +231,8 @@ class ArmNode:
             self._guard -= 1
             self.bank.discard_events()
             return
-        if self.bank.onsets() and self.phase == "free":
+        onset = bool(self.bank.onsets()) or any(logic.active for logic in self.bank.logic.values())
+        if onset and self.phase == "free":       # (an event still open after a guard is a contact too)
             self.phase, self._detected_at = "estimation", t   # the stiff PD keeps moving through the transition
         if self.phase == "estimation" and (self.estimate is not None or t - self._detected_at > ESTIMATION_TIMEOUT_S):
             self.phase = "admittance"
@@ -224,11 +240,32 @@ class ArmNode:
             self.controller.comply(None if self.estimate is None else self.estimate.dangerous)
             if self.estimate is not None:
                 self._send_stiffness(self.estimate)
+                self.stiffness.reset()             # the next contact gets an estimate of its own
         self._queued_events.extend(self.bank.take_events())
 
+    def _planned_inertia(self, t: float) -> list[float] | None:
+        """M(q_d) q̈_d of the goal's planned acceleration (None outside a move's ramps, and in a contact, where the
+        goal stops)."""
+        if self.controller is None or self.phase == "admittance":
+            return None
+        acceleration = self.controller.goal.acceleration(t)
+        if not acceleration.any():
+            return None
+        target, _ = self.controller.goal.at(t)
+        return self.bank.estimator.kinematics.mass_times(target, acceleration)
+
+    def _holding_bias(self) -> bool:
+        """Whether the bias trackers must hold still: in a contact (a contact is not a bias). Outside one they
+        follow the sensors' error drifting with the pose in a move; a slow approach into a soft object loses some
+        of its rise to them (docs/decisions/arm.md, D-arm-12)."""
+        return self.phase != "free"
+
     def _lever(self) -> float | None:
-        """P_C: the strongest skin contact's distance from the elbow along the forearm (None: the skin sees none)."""
-        return self.contacts[0].along if self.contacts else None
+        """P_C: the lever of the strongest skin contact's normal force about joint 4, its distance along the forearm
+        times cos ψ (None: the skin sees none)."""
+        if not self.contacts:
+            return None
+        return self.contacts[0].along * math.cos(self.contacts[0].angle)
 
     def _leave_contact(self) -> None:
         self.phase = "free"
@@ -246,9 +283,14 @@ class ArmNode:
             return
         frames = self.bank.estimator.kinematics.frames(state.link_angles)
         rotation, origin = frames[FOREARM][:3, :3], frames[FOREARM][:3, 3]
-        for index, contact in enumerate(self.contacts[:7]):
+        rounds = []                                # this skin frame's locations replace any not yet sent
+        for index, contact in enumerate(self.contacts[:MAX_LOCATIONS]):
             point = rotation @ np.asarray(contact.point) + origin
-            self._locations.append((*point, LINK_IDS["forearm"], 0, index, 1))
+            rounds.append((*point, LINK_IDS["forearm"], 0, index, 1))
+        located = len(rounds)
+        rounds.extend((None, None, None, LINK_IDS["forearm"], 0, index, 0) for index in range(located, self._located))
+        self._located = located
+        self._locations = deque(rounds)
 
     # --- commanding ------------------------------------------------------------------------------------------
 
@@ -256,17 +298,24 @@ class ArmNode:
         if self.stopped:
             return                                 # the plant's safe state takes over (brakes, no torque)
         if not usable or self.controller is None or not state.valid:
-            self._send(self.command.codec.frame_id, self.command.encode([0.0] * JOINTS + [1.0] * JOINTS),
-                       self._command_flags)       # nothing to act on yet: keep the brakes on
+            self._lost_samples += 1
+            if self._last_command is not None and self._lost_samples <= self.preset.settings.bridge:
+                command = self._last_command       # a short gap: the last command holds
+            else:
+                command = [0.0] * JOINTS + [1.0] * JOINTS   # nothing to act on: the brakes on, no torque
+            self._send(self.command.codec.frame_id, self.command.encode(command), self._command_flags)
             return
+        self._lost_samples = 0
         angles = self._angles
         previous = self._previous_angles or angles
-        motor_rates = [(a - b) / self.sample_time for a, b in zip(angles, previous)]
-        self._previous_angles = angles
+        elapsed = max((t_ns - self._previous_angles_ns) * 1e-9, self.sample_time) if self._previous_angles else 1.0
+        motor_rates = [(a - b) / elapsed for a, b in zip(angles, previous)]
+        self._previous_angles, self._previous_angles_ns = angles, t_ns
         if not self.enabled and self.controller.goal.kind != "hold":
             self.controller.goal.hold(state.link_angles, t_ns * 1e-9)
         torques = self.controller.command(t_ns * 1e-9, angles, motor_rates, state.link_rates, state.residual)
-        self._send(self.command.codec.frame_id, self.command.encode(torques + [0.0] * JOINTS), self._command_flags)
+        self._last_command = torques + [0.0] * JOINTS
+        self._send(self.command.codec.frame_id, self.command.encode(self._last_command), self._command_flags)
 
     # --- reporting -------------------------------------------------------------------------------------------
 
@@ -285,7 +334,7 @@ class ArmNode:
         mode = MODE_IDS[self._mode()]
         if t_ns % 100_000_000 == 0 or mode != self._last_mode:
             self._send(self.mode_codec.frame_id, self.mode_codec.encode(
-                (mode, 0, int(self.controller is not None and self.controller.goal.reached))))
+                (mode, 0, int(self.controller is not None and self.controller.goal.reached(t_ns * 1e-9)))))
             self._last_mode = mode
         if t_ns % 100_000_000 == 0:
             self._send(*self.events.frame_status(self.frame_status()))
@@ -356,6 +405,15 @@ class ArmNode:
 
     def _send(self, frame_id: int, data: bytes, flags: int = 0) -> None:
         self._send_frame(frame_id, data, flags)
+
+
+def _available(codec, data: bytes) -> list[float]:
+    """A sensor frame's data values, NaN where a signal carries its not-available raw value (a sender's dropout);
+    the counter and checksum, the last two signals, left out."""
+    raws, values = codec.decode_raw(data), codec.decode(data)
+    width = len(codec.signal_names) - 2
+    return [math.nan if raw == missing else value
+            for raw, value, missing in zip(raws[:width], values[:width], codec.not_available[:width])]
 
 
 def main(argv: list[str] | None = None) -> int:

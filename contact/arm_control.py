@@ -50,8 +50,11 @@ class JointGoal:
         distance = float(np.max(np.abs(target - here)))
         self.kind = "move_to"
         self._from, self._to, self._start_time = here, target, t
-        fastest = distance / self.max_speed + self.max_speed / self.max_acceleration
-        self._duration = max(duration, fastest, 2.0 * math.sqrt(distance / self.max_acceleration))
+        speed, acceleration = self.max_speed, self.max_acceleration
+        # the quickest trapezoid, or a triangle for a move too short to reach the top speed
+        fastest = distance / speed + speed / acceleration if distance >= speed ** 2 / acceleration \
+            else 2.0 * math.sqrt(distance / acceleration)
+        self._duration = max(duration, fastest)
         # the ramp time t_b of a trapezoid covering the distance in the duration: a t_b (T − t_b) = distance
         discriminant = max(self._duration ** 2 - 4.0 * distance / self.max_acceleration, 0.0)
         self._ramp = 0.5 * (self._duration - math.sqrt(discriminant))
@@ -70,6 +73,21 @@ class JointGoal:
         fraction, speed = self._profile(max(elapsed, 0.0))
         span = self._to - self._from
         return self._from + fraction * span, speed * span
+
+    def acceleration(self, t: float) -> np.ndarray:
+        """q̈_d(t): nonzero only in a move's ramps (the inertial torques the torque test must not take for a
+        contact)."""
+        elapsed, ramp = t - self._start_time, self._ramp
+        if self._duration <= 0.0 or ramp <= 0.0 or not 0.0 <= elapsed < self._duration:
+            return np.zeros(JOINTS)
+        cruise = 1.0 / (self._duration - ramp)
+        if elapsed < ramp:
+            rate = 0.5 * cruise * math.pi / ramp * math.sin(math.pi * elapsed / ramp)
+        elif elapsed > self._duration - ramp:
+            rate = -0.5 * cruise * math.pi / ramp * math.sin(math.pi * (self._duration - elapsed) / ramp)
+        else:
+            return np.zeros(JOINTS)
+        return rate * (self._to - self._from)
 
     def _profile(self, elapsed: float) -> tuple[float, float]:
         """The fraction of the way covered, and its rate, at `elapsed` s into the move."""
@@ -92,9 +110,9 @@ class JointGoal:
         phase = math.pi * elapsed / ramp
         return 0.5 * cruise * (elapsed - ramp / math.pi * math.sin(phase)), 0.5 * cruise * (1.0 - math.cos(phase))
 
-    @property
-    def reached(self) -> bool:
-        return self._duration <= 0.0 or self.kind == "hold"
+    def reached(self, t: float) -> bool:
+        """Whether the goal's motion is over at t (a hold always is)."""
+        return self.kind == "hold" or self._duration <= 0.0 or t - self._start_time >= self._duration
 
 
 class Admittance:

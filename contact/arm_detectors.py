@@ -64,8 +64,9 @@ class ArmEstimator:
         self._lost = 0
 
     def update(self, t: float, torques: Sequence[float] | None, angles: Sequence[float] | None,
-               in_contact: bool = False) -> ArmState:
-        """One sample; `in_contact` freezes the bias tracker (a contact is not a bias)."""
+               in_contact: bool = False, inertial: Sequence[float] | None = None) -> ArmState:
+        """One sample; `in_contact` freezes the bias tracker (a contact is not a bias); `inertial` is the torque a
+        planned acceleration takes, M(q_d) q̈_d (a move's ramps are no contact)."""
         state = self.state
         state.t = t
         if torques is None or angles is None or not all(map(math.isfinite, (*torques, *angles))):
@@ -79,6 +80,8 @@ class ArmEstimator:
         measured = np.asarray(torques, dtype=float)
         link_angles = np.asarray(angles, dtype=float) - measured / self._stiffness
         external = self.kinematics.gravity_torques(link_angles) - measured
+        if inertial is not None:
+            external = external + np.asarray(inertial, dtype=float)
         if self._bias is None:
             self._bias = external.copy()
         elif not in_contact:

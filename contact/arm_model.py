@@ -157,6 +157,23 @@ class ArmKinematics:
                     + _dot(angular, _cross(spin, axes[k]))
         return momentum, coriolis, list(self.gravity_torques(q))
 
+    def mass_times(self, q: Sequence[float], vector: Sequence[float]) -> list[float]:
+        """M(q) x in floats without forming M: Σ m J_vᵀ(J_v x) + J_ωᵀ I_world (J_ω x) (a planned acceleration's
+        inertial torques, every sample of a move)."""
+        chain = self.chain(q)
+        axes = [(rotation[2], rotation[5], rotation[8]) for rotation, _ in chain]
+        out = [0.0] * JOINTS
+        for frame, mass, com, inertia in self._float_bodies:
+            rotation, origin = chain[frame]
+            centre = _transform(rotation, origin, com)
+            levers = [_cross(axes[j], _sub(centre, chain[j][1])) for j in range(frame + 1)]
+            linear = _sum(_scale(levers[j], vector[j]) for j in range(frame + 1))
+            angular = _rotate(rotation, _mul(inertia, _rotate_back(rotation, _sum(
+                _scale(axes[j], vector[j]) for j in range(frame + 1)))))
+            for k in range(frame + 1):
+                out[k] += mass * _dot(linear, levers[k]) + _dot(angular, axes[k])
+        return out
+
     def coriolis_transpose_times_rate(self, q: Sequence[float], rate: Sequence[float],
                                       step: float = 1e-6) -> np.ndarray:
         """(Cᵀ(q, q̇) q̇)_k = ½ q̇ᵀ (∂M/∂q_k) q̇ = ∂T/∂q_k, by central differences of M (MODELS.md §6)."""

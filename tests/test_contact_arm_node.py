@@ -109,6 +109,8 @@ def test_the_force_and_location_reports_match_the_truth(wood):
             assert value["LocationLink"] == "forearm" and np.linalg.norm(reported - truth) < 0.003
             located += 1
     assert located >= 2
+    valid = [value["LocationValid"] for _, value in reports["ContactLocation"]]
+    assert valid[-1] == "ended"                                              # the contact's end is reported
     # the force estimate is quasi-static: while the forearm bounces off the wood it lags (the press test judges it)
     assert {str(value["ForceLink"]) for _, value in reports["ContactForce"]} == {"forearm"} and time[-1] > 3.0
 
@@ -145,3 +147,54 @@ def test_each_material_is_classed_safe_or_dangerous(material, dangerous, tmp_pat
     assert stiffness["StiffnessDangerous"] == dangerous
     if material == "aluminium":
         assert stiffness["StiffnessClass"] == "rigid"
+
+
+def _free_plan(name: str, **extra) -> dict:
+    """The arm moving freely through three joints from t = 0 (the goal sent before the node's first sample)."""
+    plan = {"plan": {"name": name, "plant": "arm", "duration": 6.0, "seed": 9},
+            "plant": {"params": {"q_start_1": 0.2, "q_start_2": 0.2, "q_start_3": -0.3, "q_start_4": 0.8}},
+            "operator": {"goal": "move_to", "q": [0.6, 0.9, -0.1, 1.3], "duration": 4.0, "at": 0.0},
+            "dut": {"node": "contact.arm:ArmNode", "preset": "paper2"}}
+    plan.update(extra)
+    return plan
+
+
+def test_free_motion_is_no_contact_and_the_goal_is_reached(tmp_path, built_fmus):
+    """No object: the bias tracker follows the sensors' pose-dependent error through a 0.7 rad move, no contact is
+    reported, the controller never leaves free motion and says the goal is reached, and the links get there."""
+    run_plan(load_plan_data(_free_plan("arm-free"), "generated.toml"), RunOptions(out_dir=str(tmp_path)))
+    reports = _reports(tmp_path / "arm-free")
+    assert "ContactEvent" not in reports and "StiffnessEstimate" not in reports
+    states = {str(value["ControllerState"]) for _, value in reports["ControllerMode"]}
+    assert states == {"move_to"}
+    assert reports["ControllerMode"][-1][1]["ControllerGoalReached"] == 1
+    import pyarrow.parquet as pq
+    traces = pq.read_table(tmp_path / "arm-free" / "traces.parquet").to_pydict()
+    reached = [traces[f"truth.q_{i}"][-1] for i in range(1, 5)]
+    assert np.abs(np.array(reached) - [0.6, 0.9, -0.1, 1.3]).max() < 0.01
+
+
+def test_a_dropped_torque_reading_is_a_lost_sample_not_a_contact(tmp_path, built_fmus):
+    """The plant side sends a signal's not-available value on a dropout (−13.1 N·m on a torque): the node must
+    treat the sample as lost, not as a 14 N·m external torque."""
+    faults = [{"signal": "tau_J_4", "kind": "dropout", "start": 2.0, "end": 2.005},
+              {"signal": "theta_2", "kind": "dropout", "start": 3.0, "end": 3.003}]
+    plan = _free_plan("arm-dropout", fault=faults)
+    run_plan(load_plan_data(plan, "generated.toml"), RunOptions(out_dir=str(tmp_path)))
+    reports = _reports(tmp_path / "arm-dropout")
+    assert "ContactEvent" not in reports
+    assert {str(value["ControllerState"]) for _, value in reports["ControllerMode"]} == {"move_to"}
+
+
+def test_a_push_that_starts_inside_the_start_up_guard_is_acted_on_when_it_ends(tmp_path, built_fmus):
+    plan = {"plan": {"name": "arm-early", "plant": "arm", "duration": 2.5, "seed": 5},
+            "plant": {"params": {"q_start_1": 0.3, "q_start_2": 0.2, "q_start_3": -0.3, "q_start_4": 1.0}},
+            "operator": {"goal": "hold", "q": [0.3, 0.2, -0.3, 1.0]},
+            "impact": [{"t": 0.9, "duration": 1.0, "peak_force": 4.0, "direction": [0.30076794, -0.20051196, -0.93238061],
+                        "profile": "rect", "where": "forearm"}],
+            "dut": {"node": "contact.arm:ArmNode", "preset": "paper2"}}
+    run_plan(load_plan_data(plan, "generated.toml"), RunOptions(out_dir=str(tmp_path)))
+    reports = _reports(tmp_path / "arm-early")
+    states = [str(value["ControllerState"]) for _, value in reports["ControllerMode"]]
+    assert "admittance" in states and len(reports["ContactForce"]) > 50
+    assert all(t >= 1.0 for t, _ in reports["ContactForce"])               # nothing before the guard ends
