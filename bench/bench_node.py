@@ -3,7 +3,9 @@ goal tracking, inverse statics, command, diagnostics, heartbeat), measured in pl
 closed loop's real-time factor with this node, where the node's time goes (each stage's method timed in place;
 the timing wrappers themselves add 10–16 µs to the whole step), and the node alone, replaying the frames it received in
 that run from the run's own bus log with nothing else running between its steps. The OctArm: the node's µs per
-sample and the closed loop's in a held run with taps (every detector, diag on). Prints figures; asserts nothing."""
+sample and the closed loop's in a held run with taps (every detector, diag on). The arm: ArmNode's µs per sample in
+paper 2's wood experiment (test_plans/arm/material-wood.toml), and its momentum observer's share measured alone.
+Prints figures; asserts nothing."""
 from __future__ import annotations
 
 import time
@@ -16,6 +18,7 @@ from harness.bus.recorder import read_log
 from harness.runner import Run, RunOptions, WhenBuilt, run_plan
 
 PLAN = Path(__file__).resolve().parents[1] / "test_plans" / "tendril" / "moving-taps.toml"
+ARM_PLAN = Path(__file__).resolve().parents[1] / "test_plans" / "arm" / "material-wood.toml"
 OCTARM_PLAN = {
     "plan": {"name": "octarm-node-bench", "plant": "octarm", "duration": 10.0, "seed": 1},
     "plant": {"inputs": {f"p_cmd_{i}": 3e5 for i in range(1, 10)}},
@@ -172,6 +175,30 @@ def main() -> None:
     print(f"  closed loop: {factor[-1]:.1f}x / {factor[REPEATS // 2]:.1f}x real time, {loop[0] * 1e6:.0f} / "
           f"{loop[REPEATS // 2] * 1e6:.0f} us per step = {loop[0] * 1e6 / octarm_bare:.1f}x the bare OctArm FMU step "
           f"({octarm_bare:.1f} us)")
+
+    arm_bare = best(bare_us, 3, "Arm")
+    runs = sorted(timed_run(load_plan(ARM_PLAN)) for _ in range(REPEATS))
+    node, loop, factor = (sorted(r[k] for r in runs) for k in range(3))
+    print(f"ArmNode in paper 2's wood experiment (paper2: the torque test; skin, force, stiffness, admittance; diag "
+          f"on), best / median of {REPEATS} runs:")
+    print(f"  node: {node[0] * 1e6:.1f} / {node[REPEATS // 2] * 1e6:.1f} us per sample (target <= 100 us)")
+    print(f"  closed loop: {factor[-1]:.1f}x / {factor[REPEATS // 2]:.1f}x real time, {loop[0] * 1e6:.0f} / "
+          f"{loop[REPEATS // 2] * 1e6:.0f} us per step = {loop[0] * 1e6 / arm_bare:.1f}x the bare Arm FMU step "
+          f"({arm_bare:.1f} us)")
+    print(f"  the flexible-joint momentum observer alone (p, C^T q', g at one sample): {observer_us():.1f} us")
+
+
+def observer_us(samples: int = 2000) -> float:
+    """µs of the arm's momentum observer terms at one sample, in Python (what adding `mo` to a preset costs)."""
+    from contact.arm_model import ArmKinematics
+    from contact.presets import load_preset
+
+    kinematics = ArmKinematics(load_preset("arm", "paper2").model)
+    q, rate = [0.3, 0.2, -0.3, 1.0], [0.1, -0.05, 0.02, 0.1]
+    started = time.perf_counter()
+    for _ in range(samples):
+        kinematics.momentum_terms(q, rate)
+    return (time.perf_counter() - started) / samples * 1e6
 
 
 if __name__ == "__main__":
