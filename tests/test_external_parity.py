@@ -2,7 +2,7 @@
 process (lockstep bus) and once with the same node as its own process on the hub; the DUT's commands (the command
 frames' payloads, step by step, from the two CAN logs) and its detections are the same. The external runs go at
 about real time, so the plans are a few seconds long (a shortened copy of static-taps.toml for the production
-node)."""
+node, and of the arm's forearm press for the arm's); the arm's force, location and stiffness reports match too."""
 from __future__ import annotations
 
 import json
@@ -19,7 +19,7 @@ from buscontract.contract import priority_class
 from buscontract.sync import unix_to_ns
 from harness.bus.recorder import read_log
 from harness.plan.loader import load_plan
-from harness.runner import RunOptions, execute_plan
+from harness.runner import RunOptions, execute_plan, external_bus_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 PLANS = ROOT / "test_plans" / "tendril"
@@ -48,7 +48,7 @@ def shortened(source: Path, duration: float, folder: Path) -> Path:
 def dut_command(loaded, spec: str) -> list[str]:
     """The DUT process's command line for the plan's node, preset and config."""
     module = loaded.plan.dut.node.partition(":")[0]
-    command = [sys.executable, "-m", module, "--bus", spec, "--idle-timeout", "2"]
+    command = [sys.executable, "-m", module, "--bus", external_bus_spec(spec, loaded.robot.bus), "--idle-timeout", "2"]
     if loaded.plan.dut.preset:
         command += ["--preset", loaded.plan.dut.preset]
     if loaded.plan.dut.config:
@@ -70,7 +70,8 @@ def commands_per_step(log: Path, h_ns: int) -> dict[int, list[bytes]]:
 @pytest.mark.parametrize("plan_file,duration", [
     (PLANS / "static-taps-reference.toml", None),        # the reference node, the plan as it is (4 s)
     (PLANS / "static-taps.toml", 2.0),                   # the production node, the first tap only
-], ids=["reference", "continuum"])
+    (ROOT / "test_plans" / "arm" / "forearm-press.toml", 2.6),   # the arm's node: a push held for 1 s from 1 s
+], ids=["reference", "continuum", "arm"])
 def test_the_external_dut_sends_what_the_in_process_one_does(plan_file, duration, tmp_path):
     from harness.hub import Hub
 
@@ -102,3 +103,6 @@ def test_the_external_dut_sends_what_the_in_process_one_does(plan_file, duration
 
     assert inside.detections and outside.detections == inside.detections   # detector, time, magnitude, direction
     assert outside.dut_info["version"] == inside.dut_info["version"]       # the Version frame it joined with
+    # the arm's estimate reports (force, location, stiffness), each stamped with the step that sent it
+    assert (outside.forces, outside.locations, outside.stiffnesses) == \
+        (inside.forces, inside.locations, inside.stiffnesses)
