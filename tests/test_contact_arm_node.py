@@ -198,3 +198,19 @@ def test_a_push_that_starts_inside_the_start_up_guard_is_acted_on_when_it_ends(t
     states = [str(value["ControllerState"]) for _, value in reports["ControllerMode"]]
     assert "admittance" in states and len(reports["ContactForce"]) > 50
     assert all(t >= 1.0 for t, _ in reports["ContactForce"])               # nothing before the guard ends
+
+
+@pytest.mark.parametrize("lever, speed", [(0.21, 0.07), (0.14, 0.12)], ids=["far-slow", "near-fast"])
+@pytest.mark.parametrize("material, dangerous", [("sponge", "safe"), ("rubber_sponge", "safe"),
+                                                 ("rubber", "dangerous")])
+def test_the_classes_hold_at_other_levers_and_speeds(material, dangerous, lever, speed, tmp_path, built_fmus):
+    """Nothing tuned to the plans' P_C = 0.175 m at 0.1 rad/s: the ball elsewhere on the skin, the joint faster or
+    slower, and each material still comes out on its side of paper 2's safe/dangerous line."""
+    q, x4 = joint_4_only_pose()
+    plan = material_plan(material, speed)
+    centre = oracle.point(q, FORE, [0.03, -lever, 0.0]) + BALL * x4
+    plan["obstacle"][0]["center"] = [float(c) for c in centre]
+    run_plan(load_plan_data(plan, "generated.toml"), RunOptions(out_dir=str(tmp_path)))
+    reports = _reports(tmp_path / f"arm-{material}")
+    (stiffness,) = [value for _, value in reports["StiffnessEstimate"]]
+    assert stiffness["StiffnessDangerous"] == dangerous
