@@ -6,11 +6,12 @@ for the DUT, an assembler for the rig."""
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from buscontract.codec import CodecError, MessageCodec, codecs_for
 from buscontract.contract import dbc_attribute
-from buscontract.e2e import COUNTER_MODULO
+from buscontract.e2e import COUNTER_MODULO, FrameStatus
 
 EVENT_TIME = "ContactEvent"
 EVENT_VALUE = "ContactEventValue"
@@ -70,6 +71,15 @@ class FrameStatusCounts:
     frozen: int = 0
     corrupted: int = 0
     wrong_length: int = 0
+
+    @classmethod
+    def tally(cls, frames: Mapping[tuple[str, str], int], missing: int) -> "FrameStatusCounts":
+        """From a DUT's count of sensor frames by (message, FrameStatus value) and the frames its counters missed."""
+        seen: dict[str, int] = {}
+        for (_, status), count in frames.items():
+            seen[status] = seen.get(status, 0) + count
+        return cls(missing, seen.get(FrameStatus.FROZEN.value, 0), seen.get(FrameStatus.CORRUPTED.value, 0),
+                   seen.get(FrameStatus.WRONG_LENGTH.value, 0))
 
 
 @dataclass(frozen=True)

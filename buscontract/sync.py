@@ -114,6 +114,7 @@ class SyncConvention:
         if self.version.signal_names != _VERSION_SIGNALS:
             raise CodecError(f"{VERSION_MESSAGE}: expected signals {', '.join(_VERSION_SIGNALS)}; "
                              f"got {self.version.signal_names}")
+        self._ready_heartbeats: dict[tuple[int, bool, bool], bytes] = {}
 
     @classmethod
     @functools.lru_cache(maxsize=None)
@@ -134,6 +135,16 @@ class SyncConvention:
         for position, value in zip(self._heartbeat_order, fields):
             raws[position] = int(value)
         return self.heartbeat.encode_raw(raws)
+
+    def ready_heartbeat(self, counter: int, enabled: bool, fault: bool) -> bytes:
+        """The payload of a running DUT's heartbeat (ready, no overrun), the one a node sends every step: there are
+        only 64 of them, so each is encoded once."""
+        key = (counter, enabled, fault)
+        payload = self._ready_heartbeats.get(key)
+        if payload is None:
+            heartbeat = Heartbeat(counter, ready=True, enabled=enabled, fault=fault)
+            payload = self._ready_heartbeats[key] = self.encode_heartbeat(heartbeat)
+        return payload
 
     def decode_heartbeat(self, data: bytes) -> Heartbeat:
         raws = self.heartbeat.decode_raw(data)

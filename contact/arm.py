@@ -20,7 +20,7 @@ from buscontract.e2e import E2EChecker, E2ESender, FrameStatus
 from buscontract.events import ContactEvent, EventEncoder, FrameStatusCounts
 from buscontract.frames import BRS, ERROR, FD, codec_flags, frame_io
 from buscontract.goals import goal_message_names
-from buscontract.sync import Heartbeat, SyncConvention
+from buscontract.sync import SyncConvention
 from contact.arm_control import ArmController
 from contact.arm_detectors import ArmEstimator
 from contact.arm_force import estimate_force
@@ -113,8 +113,8 @@ class ArmNode:
         self.command = E2ESender(codecs["TorqueCommand"])
         self._command_flags = codec_flags(self.command.codec)
         self.events = EventEncoder(CONTRACT)
-        self.report_codecs = {name: codecs[name] for name in ("ContactForce", "ContactLocation",
-                                                             "StiffnessEstimate")}
+        self.report_codecs = {name: (codecs[name], codec_flags(codecs[name]))
+                              for name in ("ContactForce", "ContactLocation", "StiffnessEstimate")}
         self.diag_codec = codecs_for(CONTRACT, diag=True, strict=False)["DetectorOutputs"] if self.diag else None
         if self.diag_codec is not None:
             self._diag_order = self._diag_layout()
@@ -342,8 +342,8 @@ class ArmNode:
             self._send(self.version_codec.frame_id, self.version_codec.encode((*CONTRACT_VERSION, *VERSION, 0)))
         if self.diag is not None:
             self._send_diag(t_ns, state)
-        heartbeat = Heartbeat(self.sync.counter, ready=True, enabled=self.enabled, fault=self.stopped)
-        self._send(self.sync_convention.heartbeat.frame_id, self.sync_convention.encode_heartbeat(heartbeat))
+        self._send(self.sync_convention.heartbeat.frame_id,
+                   self.sync_convention.ready_heartbeat(self.sync.counter, self.enabled, self.stopped))
 
     def _mode(self) -> str:
         if self.stopped:
@@ -370,7 +370,7 @@ class ArmNode:
 
     def _send_report(self, name: str, values: tuple) -> None:
         """Physical values into raw ones, clamped into the signal's range; None sends its not-available value."""
-        codec = self.report_codecs[name]
+        codec, flags = self.report_codecs[name]
         raws = []
         for value, layout in zip(values, codec.layouts):
             if value is None:
@@ -378,17 +378,14 @@ class ArmNode:
                 continue
             value = min(max(float(value), layout.minimum), layout.maximum)
             raws.append(value if layout.is_float else round((value - layout.offset) / layout.scale))
-        self._send(codec.frame_id, codec.encode_raw(raws), codec_flags(codec))
+        self._send(codec.frame_id, codec.encode_raw(raws), flags)
 
     def frame_status(self) -> FrameStatusCounts:
-        seen = Counter()
-        for (_, status), count in self.frames.items():
-            seen[status] += count
-        return FrameStatusCounts(self.missing_frames, seen[FrameStatus.FROZEN.value],
-                                 seen[FrameStatus.CORRUPTED.value], seen[FrameStatus.WRONG_LENGTH.value])
+        """The sensor frames rejected so far, as the SensorFrameStatus report carries them."""
+        return FrameStatusCounts.tally(self.frames, self.missing_frames)
 
     def _send_diag(self, t_ns: int, state) -> None:
-        detectors = [self.bank.detectors.get(d) for d in diag_signals(CONTRACT)]
+        detectors = self._diag_detectors
         external = list(state.residual) if state.valid else [math.nan] * JOINTS
         sources = [self.sync.counter, int(t_ns), *external]
         sources.extend([math.nan if d is None else d.value for d in detectors])
@@ -397,7 +394,10 @@ class ArmNode:
         self._send_diag_frame(codec.frame_id, codec.encode_raw([sources[i] for i in self._diag_order]), FD | BRS)
 
     def _diag_layout(self) -> list[int]:
+        """For each diag signal in codec order, its place in the per-sample source list of `_send_diag`; and the
+        detectors in the diag DBC's order (None where the preset runs none)."""
         outputs, flags = diag_signals(CONTRACT), detector_flags(CONTRACT)
+        self._diag_detectors = [self.bank.detectors.get(detector) for detector in outputs]
         places = {"DiagSyncCounter": 0, "DiagSampleTime": 1, **{f"TauExt{i + 1}": 2 + i for i in range(JOINTS)}}
         places.update({signal: 2 + JOINTS + k for k, signal in enumerate(outputs.values())})
         places.update({flags[d]: 2 + JOINTS + len(outputs) + k for k, d in enumerate(outputs)})

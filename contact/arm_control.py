@@ -146,10 +146,6 @@ class ArmController:
         self.admittance: Admittance | None = None
         self._frozen: np.ndarray | None = None
 
-    @property
-    def in_contact(self) -> bool:
-        return self._frozen is not None
-
     def contact(self, t: float) -> None:
         """A contact is detected: the goal stops where it is (the stiff PD holds it while the stiffness is
         estimated)."""

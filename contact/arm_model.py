@@ -174,18 +174,6 @@ class ArmKinematics:
                 out[k] += mass * _dot(linear, levers[k]) + _dot(angular, axes[k])
         return out
 
-    def coriolis_transpose_times_rate(self, q: Sequence[float], rate: Sequence[float],
-                                      step: float = 1e-6) -> np.ndarray:
-        """(Cᵀ(q, q̇) q̇)_k = ½ q̇ᵀ (∂M/∂q_k) q̇ = ∂T/∂q_k, by central differences of M (MODELS.md §6)."""
-        q, rate = np.asarray(q, dtype=float), np.asarray(rate, dtype=float)
-        out = np.zeros(JOINTS)
-        for k in range(JOINTS):
-            shift = np.zeros(JOINTS)
-            shift[k] = step
-            change = self.mass_matrix(q + shift) - self.mass_matrix(q - shift)
-            out[k] = 0.5 * rate @ change @ rate / (2.0 * step)
-        return out
-
 
 def _transform(rotation: tuple[float, ...], origin: tuple[float, float, float],
                local: tuple[float, float, float]) -> tuple[float, float, float]:

@@ -20,7 +20,7 @@ from buscontract.e2e import E2EChecker, E2ESender, FrameStatus
 from buscontract.events import ContactEvent, EventEncoder, FrameStatusCounts, MapEntry
 from buscontract.dutprocess import run_dut_process
 from buscontract.frames import BRS, ERROR, FD, codec_flags, frame_io
-from buscontract.sync import Heartbeat, SyncConvention
+from buscontract.sync import SyncConvention
 from contact.controller import GoalTracker, ObstacleMap
 from contact.robots import find_continuum_robot
 from contact.sensing import DetectorBank
@@ -81,7 +81,6 @@ class ContinuumNode:
         codecs = codecs_for(self.robot)
         self.codecs = codecs
         self.sync_convention = SyncConvention.for_robot(self.robot)
-        self._heartbeats: dict[tuple[int, bool, bool], bytes] = {}
         robot = self.continuum
         self.checkers = {codecs[name].frame_id: (name, E2EChecker(codecs[name])) for name in robot.sensor_messages}
         self._data_widths = {name: len(codecs[name].signal_names) - len(_e2e_signals(checker))
@@ -239,24 +238,11 @@ class ContinuumNode:
         if self.diag is not None:
             self._send_diag(t_ns)
         self._send(self.sync_convention.heartbeat.frame_id,
-                   self._heartbeat(self.sync.counter, self.tracker.enabled, self.stopped))
-
-    def _heartbeat(self, counter: int, enabled: bool, fault: bool) -> bytes:
-        """The heartbeat payload; there are only 64 different ones, so each is encoded once."""
-        key = (counter, enabled, fault)
-        payload = self._heartbeats.get(key)
-        if payload is None:
-            heartbeat = Heartbeat(counter, ready=True, enabled=enabled, fault=fault)
-            payload = self._heartbeats[key] = self.sync_convention.encode_heartbeat(heartbeat)
-        return payload
+                   self.sync_convention.ready_heartbeat(self.sync.counter, self.tracker.enabled, self.stopped))
 
     def frame_status(self) -> FrameStatusCounts:
         """The sensor frames rejected so far, as the SensorFrameStatus report carries them."""
-        seen = Counter()
-        for (_, status), count in self.frames.items():
-            seen[status] += count
-        return FrameStatusCounts(self.missing_frames, seen[FrameStatus.FROZEN.value],
-                                 seen[FrameStatus.CORRUPTED.value], seen[FrameStatus.WRONG_LENGTH.value])
+        return FrameStatusCounts.tally(self.frames, self.missing_frames)
 
     def _send_diag(self, t_ns: int) -> None:
         """Every detector's output of this sample, as raw values (the time stays an exact integer of ns)."""

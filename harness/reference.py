@@ -15,7 +15,7 @@ from buscontract.e2e import E2EChecker, E2ESender
 from buscontract.dutprocess import run_dut_process
 from buscontract.events import ContactEvent, EventEncoder, detector_ids
 from buscontract.frames import ERROR, codec_flags, frame_io
-from buscontract.sync import Heartbeat, SyncConvention
+from buscontract.sync import SyncConvention
 
 MODES = ("level", "deviation", "rate")
 #: What the node must be told about the robot: its contract (a buscontract key: a packaged name or a .dbc path),
@@ -90,8 +90,7 @@ class ThresholdNode:
         self._send(self.command.codec.frame_id,
                    self.command.encode(self.config["command"]))
         if self.last_sync is not None:
-            heartbeat = Heartbeat(self.last_sync.counter, ready=True, enabled=True)
-            self._send(self.sync.heartbeat.frame_id, self.sync.encode_heartbeat(heartbeat))
+            self._send(self.sync.heartbeat.frame_id, self.sync.ready_heartbeat(self.last_sync.counter, True, False))
 
     def _receive(self, arbitration_id: int, data: bytes) -> None:
         if arbitration_id == self.sync.sync.frame_id:

@@ -43,7 +43,10 @@ def test_the_dut_model_is_the_lagrangian_one(lagrangian, q):
     step = 1e-6
     dT = np.array([(0.5 * rate @ np.array(M(list(q + step * e))) @ rate
                     - 0.5 * rate @ np.array(M(list(q - step * e))) @ rate) / (2 * step) for e in np.eye(4)])
-    assert np.abs(ARM.coriolis_transpose_times_rate(q, rate) - dT).max() < 1e-8      # (Cᵀq̇)_k = ∂T/∂q_k
+    momentum, coriolis, gravity = ARM.momentum_terms(list(q), list(rate))     # the observer's closed forms
+    assert np.abs(np.array(coriolis) - dT).max() < 1e-8                       # (Cᵀq̇)_k = ∂T/∂q_k
+    assert np.abs(np.array(momentum) - np.array(M(list(q))) @ rate).max() < 1e-12
+    assert np.abs(np.array(gravity) - g(list(q)).ravel()).max() < 1e-12
 
 
 @pytest.mark.parametrize("q1, q4", [(0.3, 0.5), (-0.8, 1.2), (1.4, -0.6)])
