@@ -25,8 +25,10 @@ from contact.arm_control import ArmController
 from contact.arm_detectors import ArmEstimator
 from contact.arm_force import estimate_force
 from contact.arm_model import FOREARM, JOINTS
+from contact.arm_surface import SurfaceFollower, SurfaceGoal
 from contact.sensing import DetectorBank
 from contact.stiffness import MATERIAL_CLASSES, StiffnessEstimate, StiffnessEstimator, StiffnessModel
+from contact.stiffness_fit import LinkStiffnessFit
 from contact.tactile import SkinGeometry, find_contacts
 
 VERSION = (0, 1, 0)
@@ -37,7 +39,7 @@ REPORT_NS = 10_000_000              # ContactForce while in contact, and the ski
 LOCATION_SPACING_NS = 2_000_000     # ContactLocation: at most one frame per 2 ms
 GUARD_SAMPLES = 12                  # after a bad or missing sensor frame, no event for this many samples
 STARTUP_S = 1.0                     # s: no contact is reported before the brakes are off and the bias tracker settled
-ESTIMATION_TIMEOUT_S = 0.05         # s: the longest the stiff PD presses on after a detection for the estimate
+ESTIMATION_TIMEOUT_S = 0.1          # s: the longest the stiff PD presses on after a detection for the estimate
 SKIN_FLOOR = 0.15                   # N: a taxel below is noise (half a count rms; 4 counts are 0.157 N)
 STIFFNESS_JOINT = 3                 # paper 2 estimates on joint 4 (0-based 3), the one its pose loads
 MODE_IDS = {"idle": 0, "hold": 1, "move_to": 2, "trajectory": 3, "surface_follow": 4, "contact": 5,
@@ -68,8 +70,10 @@ class ArmNode:
         self.model, self.preset = self.bank.preset.model, self.bank.preset
         self.sample_time = self.preset.settings.sample_time
         self.controller: ArmController | None = None        # built at the first sample: it starts where the arm is
-        self.stiffness = StiffnessEstimator(StiffnessModel(joint_stiffness=self.model.K_r,
-                                                           torque_lsb=self.model.torque_lsb[STIFFNESS_JOINT]))
+        stiffness_model = StiffnessModel(joint_stiffness=self.model.K_r, torque_lsb=self.model.torque_lsb[STIFFNESS_JOINT])
+        self.stiffness = StiffnessEstimator(stiffness_model)
+        self.link_fit = LinkStiffnessFit(self._inertia_row, STIFFNESS_JOINT, self.model.K_J[STIFFNESS_JOINT],
+                                         stiffness_model, sample_time=self.sample_time)
         self.skin = SkinGeometry(link_radius=self.model.link_radius)
         self.weights = [lsb ** -2 for lsb in self.model.torque_lsb]
         self._wire()
@@ -91,6 +95,8 @@ class ArmNode:
         self.phase = "free"                           # free -> estimation -> admittance (MODE_IDS)
         self._detected_at = 0.0
         self.estimate: StiffnessEstimate | None = None
+        self.surface: SurfaceFollower | None = None       # the surface goal's follower while one is active
+        self._two_level: StiffnessEstimate | None = None        # paper 2's estimate, the fit's fallback
         self._queued_events: deque[ContactEvent] = deque()
         self._locations: deque[tuple] = deque()
         self._last_event_ns: int | None = None
@@ -160,7 +166,7 @@ class ArmNode:
             return
         if goal == "trajectory" and not self.trajectory_checker.check(data).usable:
             return
-        values = codec.decode(data)
+        values = _available(codec, data, trailer=0) if goal == "surface_follow" else codec.decode(data)
         if goal == "enable":
             self.enabled = bool(values[0])
             return
@@ -172,15 +178,28 @@ class ArmNode:
     def _apply_goal(self, goal: str, values) -> None:
         now = self._now_s()
         if goal in ("hold", "move_to"):
-            self._leave_contact()
+            self._leave_contact(now)
         elif goal == "trajectory" and self.phase != "free":
             return                                 # a contact holds the arm; a streamed point does not end it
-        if goal == "hold":
+        if goal == "surface_follow":
+            self._follow_surface(values, now)
+        elif goal == "hold":
             self.controller.goal.hold(values[:JOINTS], now)
         elif goal == "move_to":
             self.controller.goal.move_to(values[:JOINTS], values[JOINTS], now)
         elif goal == "trajectory":
             self.controller.goal.trajectory_point(values[:JOINTS], now, self.trajectory_period)
+
+    def _follow_surface(self, values, now: float) -> None:
+        """Paper 2's Fig. 9 goal: force [N], speed [m/s], direction (x, y, z); one not available or out of range
+        is refused as unreadable and the node goes on with what it was doing."""
+        try:
+            goal = SurfaceGoal(values[0], values[1], tuple(values[2:5]))
+        except ValueError:
+            self.unreadable[self.goal_names["surface_follow"]] += 1
+            return
+        self._leave_contact(now)
+        self.surface = self.controller.follow(goal, now)
 
     def _now_s(self) -> float:
         return self.sync.time_ns / 1e9 if self.sync is not None else 0.0
@@ -217,16 +236,11 @@ class ArmNode:
 
     def _detect(self, t_ns: int, state) -> None:
         t = t_ns * 1e-9
-        lever = self._lever()
+        if self.surface is not None:
+            self._follow(state)
+            return
         if self.phase != "admittance":
-            # k_i from the torque the object puts against the joint's motion and the motor's travel into it
-            # (paper 2: the encoder's Δθ); both positive whichever way the joint turns
-            _, rate = self.controller.goal.at(t)
-            sense = 1.0 if rate[STIFFNESS_JOINT] >= 0.0 else -1.0
-            estimate = self.stiffness.update(t, -sense * float(state.residual[STIFFNESS_JOINT]),
-                                             sense * float(self._angles[STIFFNESS_JOINT]), lever)
-            if estimate is not None:
-                self.estimate = estimate
+            self._estimate_stiffness(t, state)
         if self._guard > 0:
             self._guard -= 1
             self.bank.discard_events()
@@ -236,16 +250,67 @@ class ArmNode:
             self.phase, self._detected_at = "estimation", t   # the stiff PD keeps moving through the transition
         if self.phase == "estimation" and (self.estimate is not None or t - self._detected_at > ESTIMATION_TIMEOUT_S):
             self.phase = "admittance"
+            estimate = self.estimate or self.link_fit.best() or self._two_level
             self.controller.contact(t)
-            self.controller.comply(None if self.estimate is None else self.estimate.dangerous)
-            if self.estimate is not None:
-                self._send_stiffness(self.estimate)
-                self.stiffness.reset()             # the next contact gets an estimate of its own
+            self.controller.comply(None if estimate is None else estimate.dangerous)
+            if estimate is not None:
+                self._send_stiffness(estimate)
+            self.estimate = estimate
+            self._forget_stiffness()               # the next contact gets an estimate of its own
         self._queued_events.extend(self.bank.take_events())
+
+    def _follow(self, state) -> None:
+        """A sample of surface following: the expected contact is no transition to estimate; its events are
+        reported as any contact's, and the force at the follower's contact point steers it."""
+        guarded = self._guard > 0
+        if guarded:
+            self._guard -= 1
+            self.bank.discard_events()
+        else:
+            self._queued_events.extend(self.bank.take_events())
+        touching = not guarded and any(logic.active for logic in self.bank.logic.values())
+        force = self._surface_force(state) if self.surface.phase != "approach" or touching else None
+        self.surface.step(None if force is None else force.force, touching)
+
+    def _surface_force(self, state):
+        kinematics = self.bank.estimator.kinematics
+        jacobian = kinematics.point_jacobian(state.link_angles, FOREARM, self.surface.point)
+        return estimate_force(jacobian, state.residual, self.weights)
+
+    def _estimate_stiffness(self, t: float, state) -> None:
+        """Feed both estimates of the transition (D-arm-18): paper 2's two levels, whose "rigid" is final at once
+        (the link stopped: nothing moves to fit), and the link-side fit, which is the estimate otherwise. Both read
+        the torque the object puts against the joint's motion and the travel into it, positive whichever way the
+        joint turns."""
+        _, rate = self.controller.goal.at(t)
+        sense = 1.0 if rate[STIFFNESS_JOINT] >= 0.0 else -1.0
+        lever = self._lever()
+        static = -sense * float(state.residual[STIFFNESS_JOINT])
+        two_level = self.stiffness.update(t, static, sense * float(self._angles[STIFFNESS_JOINT]), lever)
+        if two_level is not None:
+            self._two_level = two_level
+            if two_level.material == "rigid":
+                self.estimate = two_level
+        link_torque = float(state.measured_torques[STIFFNESS_JOINT] - state.gravity_torques[STIFFNESS_JOINT])
+        fitted = self.link_fit.update(t, state.link_angles, link_torque, static, sense, lever)
+        if fitted is not None and self.estimate is None:
+            self.estimate = fitted
+
+    def _forget_stiffness(self) -> None:
+        self.stiffness.reset()
+        self.link_fit.reset()
+        self._two_level = None
+
+    def _inertia_row(self, link_angles) -> list[float]:
+        return list(self.bank.estimator.kinematics.mass_matrix(link_angles)[STIFFNESS_JOINT])
 
     def _planned_inertia(self, t: float) -> list[float] | None:
         """M(q_d) q̈_d of the goal's planned acceleration (None outside a move's ramps, and in a contact, where the
         goal stops)."""
+        if self.surface is not None:       # the approach's ramp is planned; a force loop's response is not
+            if self.surface.phase != "approach":
+                return None
+            return self.bank.estimator.kinematics.mass_times(self.surface.q, self.surface.acceleration)
         if self.controller is None or self.phase == "admittance":
             return None
         acceleration = self.controller.goal.acceleration(t)
@@ -258,6 +323,8 @@ class ArmNode:
         """Whether the bias trackers must hold still: in a contact (a contact is not a bias). Outside one they
         follow the sensors' error drifting with the pose in a move; a slow approach into a soft object loses some
         of its rise to them (docs/decisions/arm.md, D-arm-12)."""
+        if self.surface is not None:
+            return self.surface.phase != "approach"
         return self.phase != "free"
 
     def _lever(self) -> float | None:
@@ -267,11 +334,12 @@ class ArmNode:
             return None
         return self.contacts[0].along * math.cos(self.contacts[0].angle)
 
-    def _leave_contact(self) -> None:
+    def _leave_contact(self, now: float) -> None:
         self.phase = "free"
         self.estimate = None
-        self.stiffness.reset()
-        self.controller.free()
+        self._forget_stiffness()
+        self.surface = None
+        self.controller.free(now)
 
     def _locate(self, t_ns: int, state) -> None:
         try:
@@ -325,7 +393,8 @@ class ArmNode:
                 self._send(frame_id, data)
             self._last_event_ns = t_ns
             self.events_sent += 1
-        if self.phase != "free" and state.valid and t_ns % REPORT_NS == 0:
+        in_contact = self.phase != "free" or (self.surface is not None and self.surface.phase != "approach")
+        if in_contact and state.valid and t_ns % REPORT_NS == 0:
             self._send_force(state)
         if self._locations and (self._last_location_ns is None
                                 or t_ns - self._last_location_ns >= LOCATION_SPACING_NS):
@@ -334,7 +403,8 @@ class ArmNode:
         mode = MODE_IDS[self._mode()]
         if t_ns % 100_000_000 == 0 or mode != self._last_mode:
             self._send(self.mode_codec.frame_id, self.mode_codec.encode(
-                (mode, 0, int(self.controller is not None and self.controller.goal.reached(t_ns * 1e-9)))))
+                (mode, 0, int(self.controller is not None and self.surface is None
+                              and self.controller.goal.reached(t_ns * 1e-9)))))
             self._last_mode = mode
         if t_ns % 100_000_000 == 0:
             self._send(*self.events.frame_status(self.frame_status()))
@@ -348,17 +418,23 @@ class ArmNode:
     def _mode(self) -> str:
         if self.stopped:
             return "safe_stop"
+        if self.surface is not None:
+            return "surface_follow"
         if self.phase != "free":
             return self.phase
         return "idle" if self.controller is None else self.controller.goal.kind
 
     def _send_force(self, state) -> None:
-        """The force on the forearm at the skin's contact point (paper 2 locates it with the skin)."""
-        if not self.contacts:
+        """The force on the forearm at the skin's contact point (paper 2 locates it with the skin), or at the
+        surface follower's."""
+        if self.surface is not None:
+            estimate = self._surface_force(state)
+        elif self.contacts:
+            kinematics = self.bank.estimator.kinematics
+            jacobian = kinematics.point_jacobian(state.link_angles, FOREARM, self.contacts[0].point)
+            estimate = estimate_force(jacobian, state.residual, self.weights)
+        else:
             return
-        kinematics = self.bank.estimator.kinematics
-        jacobian = kinematics.point_jacobian(state.link_angles, FOREARM, self.contacts[0].point)
-        estimate = estimate_force(jacobian, state.residual, self.weights)
         condition = estimate.condition if math.isfinite(estimate.condition) else 1e30
         self._send_report("ContactForce", (*estimate.force, condition, LINK_IDS["forearm"],
                                            int(estimate.unobservable is not None), int(not estimate.reliable)))
@@ -407,11 +483,11 @@ class ArmNode:
         self._send_frame(frame_id, data, flags)
 
 
-def _available(codec, data: bytes) -> list[float]:
-    """A sensor frame's data values, NaN where a signal carries its not-available raw value (a sender's dropout);
-    the counter and checksum, the last two signals, left out."""
+def _available(codec, data: bytes, trailer: int = 2) -> list[float]:
+    """A frame's data values, NaN where a signal carries its not-available raw value (a sender's dropout); the
+    last `trailer` signals (a sensor frame's counter and checksum) left out."""
     raws, values = codec.decode_raw(data), codec.decode(data)
-    width = len(codec.signal_names) - 2
+    width = len(codec.signal_names) - trailer
     return [math.nan if raw == missing else value
             for raw, value, missing in zip(raws[:width], values[:width], codec.not_available[:width])]
 

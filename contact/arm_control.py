@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from contact.arm_model import JOINTS, ArmKinematics, ArmModel
+from contact.arm_surface import SurfaceFollower, SurfaceGoal, SurfaceSettings
 
 
 @dataclass(frozen=True)
@@ -25,6 +26,8 @@ class ArmControl:
     hard_admittance: tuple[float, float, float]         # "soften" for a dangerous object
     max_speed: float                                    # rad/s, the fastest move_to a goal of duration 0 gets
     max_acceleration: float                             # rad/s², how fast a move gets up to its speed
+    surface_approach_speed: float                       # m/s, the forearm's end going down onto a surface
+    surface_force_time: float                           # s, the time constant of the surface's normal-force loop
 
 
 class JointGoal:
@@ -144,6 +147,7 @@ class ArmController:
         self._damping, self._link_damping = np.asarray(control.damping), np.asarray(control.link_damping)
         self.goal = JointGoal(start, control.max_speed, control.max_acceleration)
         self.admittance: Admittance | None = None
+        self.surface: SurfaceFollower | None = None
         self._frozen: np.ndarray | None = None
 
     def contact(self, t: float) -> None:
@@ -157,13 +161,26 @@ class ArmController:
         parameters = self.control.safe_admittance if dangerous is False else self.control.hard_admittance
         self.admittance = Admittance(parameters, self.sample_time)
 
-    def free(self) -> None:
-        """A new goal: back to free motion."""
-        self._frozen, self.admittance = None, None
+    def free(self, t: float | None = None) -> None:
+        """A new goal: back to free motion (from where a surface follower left the links, at time t)."""
+        if self.surface is not None and t is not None:
+            self.goal.hold(self.surface.q, t)
+        self._frozen, self.admittance, self.surface = None, None, None
+
+    def follow(self, goal: SurfaceGoal, t: float) -> SurfaceFollower:
+        """Follow a surface from where the goal has the links now."""
+        start, _ = self.goal.at(t)
+        self.free(t)
+        settings = SurfaceSettings(self.control.surface_approach_speed, self.control.surface_force_time)
+        self.surface = SurfaceFollower(self.kinematics, self._stiffness, self._gains, settings, goal, start,
+                                       self.sample_time, self.control.max_acceleration)
+        return self.surface
 
     def command(self, t: float, motor_angles: Sequence[float], motor_rates: Sequence[float],
                 link_rates: Sequence[float], external_torque: Sequence[float]) -> list[float]:
-        if self._frozen is not None:
+        if self.surface is not None:
+            target, rate = self.surface.q, self.surface.rate
+        elif self._frozen is not None:
             target, rate = self._frozen, np.zeros(JOINTS)
         else:
             target, rate = self.goal.at(t)
@@ -173,5 +190,8 @@ class ArmController:
             motor_target = motor_target + self.admittance.step(external_torque)
             rate = rate + self.admittance.rate
         torque = gravity + self._gains * (motor_target - np.asarray(motor_angles)) \
-            + self._damping * (rate - np.asarray(motor_rates)) + self._link_damping * (rate - np.asarray(link_rates))
+            + self._damping * (rate - np.asarray(motor_rates))
+        if self._frozen is None and self.surface is None:
+            # free motion only: against an object the filtered (late) link rate would feed a limit cycle
+            torque = torque + self._link_damping * (rate - np.asarray(link_rates))
         return [float(x) for x in torque]

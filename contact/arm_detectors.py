@@ -27,6 +27,7 @@ class ArmState:
     settled: bool = False                                  # the filters have run their warm-up since a restart
     link_angles: np.ndarray = None                         # q̂ [rad]
     measured_torques: np.ndarray = None                    # τ_meas [N·m]
+    gravity_torques: np.ndarray = None                     # τ_g(q̂) [N·m]
     external_torques: np.ndarray = None                    # τ_ext = τ_g(q̂) − τ_meas [N·m]
     residual: np.ndarray = None                            # τ_ext less its tracked bias [N·m]
     torque_rates: np.ndarray = None                        # dτ_meas/dt after the preset's filter [N·m/s]
@@ -57,6 +58,7 @@ class ArmEstimator:
         self._torque_filter = ResidualFilter(JOINTS, self._coefficient)
         self._angle_filter = ResidualFilter(JOINTS, self._coefficient)
         self._filtered: Sequence[float] | None = None
+        self._last_readings: tuple[np.ndarray, np.ndarray] | None = None
         self._filtered_angles: Sequence[float] | None = None
         self.state.restarts += 1
         self._bias: np.ndarray | None = None
@@ -75,11 +77,12 @@ class ArmEstimator:
                 self._restart()
             state.valid = False
             return state
-        self._lost = 0
+        gap, self._lost = self._lost, 0
         state.in_contact = in_contact
         measured = np.asarray(torques, dtype=float)
         link_angles = np.asarray(angles, dtype=float) - measured / self._stiffness
-        external = self.kinematics.gravity_torques(link_angles) - measured
+        gravity = self.kinematics.gravity_torques(link_angles)
+        external = gravity - measured
         if inertial is not None:
             external = external + np.asarray(inertial, dtype=float)
         if self._bias is None:
@@ -89,6 +92,8 @@ class ArmEstimator:
         if self._filtered is None:      # the filters start at the first sample, not at zero
             self._torque_filter.start_at(list(measured))
             self._angle_filter.start_at(list(link_angles))
+        elif gap:
+            self._bridge_filters(gap, measured, link_angles)
         filtered = self._torque_filter(list(measured))
         rates = np.zeros(JOINTS) if self._filtered is None else \
             (np.asarray(filtered) - np.asarray(self._filtered)) / self.sample_time
@@ -98,11 +103,24 @@ class ArmEstimator:
         state.link_rates = [(a - b) / self.sample_time for a, b in zip(angles, previous)]
         state.filtered_torques, state.filtered_angles = filtered, angles
         self._filtered_angles = angles
+        self._last_readings = (measured, link_angles)
         self._samples += 1
         state.valid, state.settled = True, self._samples > self.warmup
-        state.link_angles, state.measured_torques, state.external_torques = link_angles, measured, external
+        state.link_angles, state.measured_torques, state.gravity_torques = link_angles, measured, gravity
+        state.external_torques = external
         state.residual, state.torque_rates = external - self._bias, rates
         return state
+
+
+    def _bridge_filters(self, gap: int, measured: np.ndarray, link_angles: np.ndarray) -> None:
+        """Step the filters through the `gap` lost samples on the line between the readings either side: their
+        rates then span one sample, not the gap (which, through the link damping, kicked the arm into a false
+        contact after a 5 ms dropout)."""
+        last_measured, last_angles = self._last_readings
+        for k in range(1, gap + 1):
+            share = k / (gap + 1)
+            self._filtered = self._torque_filter(list(last_measured + share * (measured - last_measured)))
+            self._filtered_angles = self._angle_filter(list(last_angles + share * (link_angles - last_angles)))
 
 
 @register_detector("torque", robots=("arm",))

@@ -89,7 +89,14 @@ class ArmKinematics:
     def point_jacobian(self, q: Sequence[float], frame: int, local: Sequence[float],
                        frames: list[np.ndarray] | None = None) -> np.ndarray:
         """∂p/∂q (3 × 4) of a point fixed in frame `frame`: joint j moves it by z_j × (p − o_j) for j ≤ frame."""
-        frames = self.frames(q) if frames is None else frames
+        if frames is None:              # the floats' chain: np.cross on 3-vectors costs ten times as much
+            chain = self.chain(q)
+            point = _transform(*chain[frame], tuple(float(c) for c in local))
+            columns = [_cross((rotation[2], rotation[5], rotation[8]), _sub(point, origin))
+                       for rotation, origin in chain[:frame + 1]]
+            jacobian = np.zeros((3, JOINTS))
+            jacobian[:, :frame + 1] = np.array(columns).T
+            return jacobian
         transform = frames[frame]
         point = transform[:3, :3] @ np.asarray(local, dtype=float) + transform[:3, 3]
         jacobian = np.zeros((3, JOINTS))

@@ -185,7 +185,8 @@ _CONTROL_CHECKS: dict[str, tuple[typing.Callable[[Any], bool], str]] = {
        for name in ("stiffness", "damping", "link_damping")},
     **{name: (lambda v: all(x > 0.0 for x in v), "every value must be > 0")
        for name in ("safe_admittance", "hard_admittance")},
-    **{name: (lambda v: v > 0.0, "must be > 0") for name in ("max_speed", "max_acceleration")},
+    **{name: (lambda v: v > 0.0, "must be > 0") for name in ("max_speed", "max_acceleration",
+                                                              "surface_approach_speed", "surface_force_time")},
 }
 
 

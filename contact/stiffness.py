@@ -53,7 +53,9 @@ class StiffnessEstimate:
     and `delta_theta` [rad] lie between the samples nearest the two levels, taken at times `t_low` and `t_high` [s].
     `dangerous` is decided on k_i; `confidence` is the probability that this decision is right, `k_i_error` and
     `k_o_error` are 1σ relative errors, and `k_o_confidence` is the same probability read from k_o alone (0.5 when
-    rigid: k_o's error is then unbounded)."""
+    rigid: k_o's error is then unbounded). `method` is "two-level" for paper 2's estimate; "link-fit" for
+    contact.stiffness_fit's, where Δτ is the static contact torque's rise and Δθ the link's (not the motor's) travel
+    over the fitted window [t_low, t_high], and `dangerous` is decided on k_o."""
 
     k_i: float
     k_o: float
@@ -69,6 +71,7 @@ class StiffnessEstimate:
     k_o_confidence: float
     t_low: float = math.nan
     t_high: float = math.nan
+    method: str = "two-level"
 
 
 def total_stiffness(delta_tau: float, delta_theta: float, lever: float) -> float:

@@ -22,6 +22,7 @@ from harness.runner import RunOptions, run_plan  # noqa: E402
 DBC = cantools.database.load_file(str(Path(__file__).resolve().parents[1] / "buscontract" / "dbc" / "arm.dbc"))
 EPOCH = 946684800.0                   # the CAN log's time zero, 2000-01-01
 P_C, BALL = 0.175, 0.01
+MAX_ACCELERATION = 0.25               # rad/s², the preset's move ramps (contact/presets/arm.toml)
 FORE = 3
 
 
@@ -49,7 +50,9 @@ def material_plan(material: str, speed: float = 0.1) -> dict:
     end[3] += 0.3
     return {"plan": {"name": f"arm-{material}", "plant": "arm", "duration": 3.5, "seed": 3},
             "plant": {"params": {f"q_start_{i + 1}": float(start[i]) for i in range(4)}},
-            "operator": {"goal": "move_to", "q": [float(v) for v in end], "duration": 0.35 / speed, "at": 1.0},
+            "operator": {"goal": "move_to", "q": [float(v) for v in end], "at": 1.0,
+                         # the trapezoid's cruise is `speed`: a t_b (T - t_b) = D with t_b = speed / a
+                         "duration": 0.35 / speed + speed / MAX_ACCELERATION},
             "obstacle": [{"kind": "sphere", "material": material, "center": [float(c) for c in centre],
                           "radius": BALL}],
             "dut": {"node": "contact.arm:ArmNode", "preset": "paper2"}}
@@ -214,3 +217,31 @@ def test_the_classes_hold_at_other_levers_and_speeds(material, dangerous, lever,
     reports = _reports(tmp_path / f"arm-{material}")
     (stiffness,) = [value for _, value in reports["StiffnessEstimate"]]
     assert stiffness["StiffnessDangerous"] == dangerous
+
+
+def test_surface_following_holds_the_force_on_a_tilted_table_at_another_pose_force_and_speed(tmp_path, built_fmus):
+    """Paper 2 Fig. 9 on a schedule the plan does not contain: a rubber table tilted 8°, another pose, 3.5 N at
+    3 cm/s in a direction with a part along the normal (dropped); the node must learn the tilt from the force."""
+    tilt = math.radians(8.0)
+    normal = [-math.cos(tilt), 0.0, math.sin(tilt)]
+    plan = {"plan": {"name": "arm-surface-other", "plant": "arm", "duration": 5.0, "seed": 13},
+            "plant": {"params": {"q_start_1": -0.2, "q_start_2": -0.2, "q_start_3": 0.1, "q_start_4": 1.3,
+                                 "friction_mu": 0.3}},
+            "operator": {"goal": "surface_follow", "force": 3.5, "speed": 0.03, "direction": [0.3, 1.0, 0.0],
+                         "at": 1.0},
+            "obstacle": [{"kind": "plane", "material": "rubber", "normal": normal, "offset": 0.0}],
+            "dut": {"node": "contact.arm:ArmNode", "preset": "paper2"}}
+    q = (-0.2, -0.2, 0.1, 1.3)
+    end = oracle.point(q, FORE, [0.0, -0.30, 0.0])
+    plan["obstacle"][0]["offset"] = float(np.dot(normal, end) - 0.03 - 0.004)      # 4 mm below the rounded end
+    result = run_plan(load_plan_data(plan, "generated.toml"), RunOptions(out_dir=str(tmp_path)))
+    values = {m.name: m.value for m in result.measurements}
+    assert values["surface.normal_force_error"] < 0.2
+    reports = _reports(tmp_path / "arm-surface-other")
+    assert {str(value["ControllerState"]) for t, value in reports["ControllerMode"] if t > 1.01} == {"surface_follow"}
+    import pyarrow.parquet as pq
+    traces = pq.read_table(tmp_path / "arm-surface-other" / "traces.parquet").to_pydict()
+    points = np.array([traces[f"truth.site_2_point_{c}"] for c in "xyz"]).T[-1500:]
+    slid = points[-1] - points[0]
+    assert np.linalg.norm(slid) > 0.03 * 1.5 * 0.9                    # it slid at about its speed
+    assert abs(np.dot(slid, normal)) < 0.002 * np.linalg.norm(slid)   # along the tilted table, not into it
