@@ -9,6 +9,8 @@ setup(ext_modules=[
                                             "buscontract/wire/codec.c", "buscontract/wire/codec_spec.c",
                                             "buscontract/wire/codec_type.c"],
               include_dirs=["buscontract/wire"], extra_compile_args=STRICT),
+    Extension("contact._arm_chain", sources=["contact/kernel/arm_chain_module.c", "contact/kernel/arm_chain.c"],
+              include_dirs=["contact/kernel"], extra_compile_args=STRICT, libraries=["m"]),
     Extension("harness._blf", sources=["harness/kernel/blfmodule.c", "harness/kernel/blf.c"],
               include_dirs=["harness/kernel"], extra_compile_args=STRICT, libraries=["z"]),
     Extension("harness._kernel", sources=["harness/kernel/kernelmodule.c", "harness/kernel/plant_step.c",

@@ -90,7 +90,7 @@ class ArmNode:
         self._pending_goal: tuple[str, tuple] | None = None     # a goal that came before the first sample
         self._located = 0                                      # contacts in the last ContactLocation round
         self._taxels = [0.0] * self.skin.taxel_count
-        self._skin_fresh = False
+        self._skin_halves: set[str] = set()             # the skin frames come since the last location
         self.contacts: tuple = ()                     # the skin's contacts at the last skin frame
         self.phase = "free"                           # free -> estimation -> admittance (MODE_IDS)
         self._detected_at = 0.0
@@ -156,7 +156,7 @@ class ArmNode:
         else:                                     # a skin half: taxels 1-30 or 31-60 (a dropped taxel reads 0)
             first = 0 if name == "SkinTaxels1" else len(values)
             self._taxels[first:first + len(values)] = [v if math.isfinite(v) else 0.0 for v in values]
-            self._skin_fresh = True
+            self._skin_halves.add(name)
 
     def _goal(self, goal: str, data: bytes) -> None:
         codec = self.codecs[self.goal_names[goal]]
@@ -208,7 +208,6 @@ class ArmNode:
 
     def step(self, now_ns: int) -> None:
         self._torques = self._angles = None
-        self._skin_fresh = False
         for frame_id, flags, data in self._drain_frames():
             if not flags & ERROR:
                 self._receive(frame_id, data)
@@ -229,7 +228,8 @@ class ArmNode:
             self._detect(t_ns, state)
         else:
             self._guard = GUARD_SAMPLES
-        if self._skin_fresh:
+        if len(self._skin_halves) == 2:           # the image is whole: both halves of this skin cycle
+            self._skin_halves.clear()
             self._locate(t_ns, state)
         self._command(t_ns, state, usable)
         self._report(t_ns, state)

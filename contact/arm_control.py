@@ -125,14 +125,15 @@ class Admittance:
     def __init__(self, parameters: tuple[float, float, float], sample_time: float):
         self.inertia, self.damping, self.stiffness = parameters
         self.sample_time = sample_time
-        self.offset = np.zeros(JOINTS)          # Δθ [rad]
-        self.rate = np.zeros(JOINTS)            # Δθ̇ [rad/s]
+        self.offset = [0.0] * JOINTS            # Δθ [rad]
+        self.rate = [0.0] * JOINTS              # Δθ̇ [rad/s]
 
-    def step(self, external_torque: Sequence[float]) -> np.ndarray:
-        acceleration = (np.asarray(external_torque, dtype=float) - self.damping * self.rate
-                        - self.stiffness * self.offset) / self.inertia
-        self.rate = self.rate + self.sample_time * acceleration
-        self.offset = self.offset + self.sample_time * self.rate
+    def step(self, external_torque: Sequence[float]) -> list[float]:
+        inertia, damping, stiffness, step = self.inertia, self.damping, self.stiffness, self.sample_time
+        acceleration = [(float(tau) - damping * r - stiffness * o) / inertia
+                        for tau, r, o in zip(external_torque, self.rate, self.offset)]
+        self.rate = [r + step * a for r, a in zip(self.rate, acceleration)]
+        self.offset = [o + step * r for o, r in zip(self.offset, self.rate)]
         return self.offset
 
 
@@ -143,8 +144,8 @@ class ArmController:
     def __init__(self, model: ArmModel, control: ArmControl, sample_time: float, start: Sequence[float]):
         self.kinematics = ArmKinematics(model)
         self.control, self.sample_time = control, sample_time
-        self._stiffness, self._gains = np.asarray(model.K_J, dtype=float), np.asarray(control.stiffness)
-        self._damping, self._link_damping = np.asarray(control.damping), np.asarray(control.link_damping)
+        self._stiffness, self._gains = tuple(map(float, model.K_J)), tuple(map(float, control.stiffness))
+        self._damping, self._link_damping = tuple(map(float, control.damping)), tuple(map(float, control.link_damping))
         self.goal = JointGoal(start, control.max_speed, control.max_acceleration)
         self.admittance: Admittance | None = None
         self.surface: SurfaceFollower | None = None
@@ -184,14 +185,17 @@ class ArmController:
             target, rate = self._frozen, np.zeros(JOINTS)
         else:
             target, rate = self.goal.at(t)
-        gravity = self.kinematics.gravity_torques(target)
-        motor_target = target + gravity / self._stiffness
+        gravity = self.kinematics.gravity_floats(target)
+        # plain floats: numpy on 4-vectors costs more than the arithmetic (the same IEEE operations)
+        motor_target = [q + g / k for q, g, k in zip(target, gravity, self._stiffness)]
+        rate = [float(r) for r in rate]
         if self.admittance is not None:
-            motor_target = motor_target + self.admittance.step(external_torque)
-            rate = rate + self.admittance.rate
-        torque = gravity + self._gains * (motor_target - np.asarray(motor_angles)) \
-            + self._damping * (rate - np.asarray(motor_rates))
+            offset = self.admittance.step(external_torque)
+            motor_target = [m + o for m, o in zip(motor_target, offset)]
+            rate = [r + a for r, a in zip(rate, self.admittance.rate)]
+        torque = [g + kp * (m - a) + kd * (r - ar) for g, kp, m, a, kd, r, ar in
+                  zip(gravity, self._gains, motor_target, motor_angles, self._damping, rate, motor_rates)]
         if self._frozen is None and self.surface is None:
             # free motion only: against an object the filtered (late) link rate would feed a limit cycle
-            torque = torque + self._link_damping * (rate - np.asarray(link_rates))
-        return [float(x) for x in torque]
+            torque = [x + d * (r - lr) for x, d, r, lr in zip(torque, self._link_damping, rate, link_rates)]
+        return torque

@@ -25,12 +25,12 @@ class ArmState:
     t: float = 0.0
     valid: bool = False
     settled: bool = False                                  # the filters have run their warm-up since a restart
-    link_angles: np.ndarray = None                         # q̂ [rad]
-    measured_torques: np.ndarray = None                    # τ_meas [N·m]
-    gravity_torques: np.ndarray = None                     # τ_g(q̂) [N·m]
-    external_torques: np.ndarray = None                    # τ_ext = τ_g(q̂) − τ_meas [N·m]
-    residual: np.ndarray = None                            # τ_ext less its tracked bias [N·m]
-    torque_rates: np.ndarray = None                        # dτ_meas/dt after the preset's filter [N·m/s]
+    link_angles: Sequence[float] = ()                      # q̂ [rad]
+    measured_torques: Sequence[float] = ()                 # τ_meas [N·m]
+    gravity_torques: Sequence[float] = ()                  # τ_g(q̂) [N·m]
+    external_torques: Sequence[float] = ()                 # τ_ext = τ_g(q̂) − τ_meas [N·m]
+    residual: Sequence[float] = ()                         # τ_ext less its tracked bias [N·m]
+    torque_rates: Sequence[float] = ()                     # dτ_meas/dt after the preset's filter [N·m/s]
     filtered_torques: Sequence[float] = ()                 # τ_meas after the preset's filter [N·m]
     filtered_angles: Sequence[float] = ()                  # q̂ after the same filter [rad]
     link_rates: Sequence[float] = ()                       # their backward difference [rad/s]
@@ -49,7 +49,7 @@ class ArmEstimator:
         self.sample_time = settings.sample_time
         self.warmup, self.bridge = settings.warmup, settings.bridge
         self._coefficient = settings.filter_coefficient if settings.filter_stages else None
-        self._stiffness = np.asarray(self.model.K_J, dtype=float)
+        self._stiffness = tuple(float(k) for k in self.model.K_J)
         self._bias_gain = 1.0 - math.exp(-self.sample_time / BIAS_TIME)
         self.state = ArmState()
         self._restart()
@@ -58,10 +58,10 @@ class ArmEstimator:
         self._torque_filter = ResidualFilter(JOINTS, self._coefficient)
         self._angle_filter = ResidualFilter(JOINTS, self._coefficient)
         self._filtered: Sequence[float] | None = None
-        self._last_readings: tuple[np.ndarray, np.ndarray] | None = None
+        self._last_readings: tuple[list[float], list[float]] | None = None
         self._filtered_angles: Sequence[float] | None = None
         self.state.restarts += 1
-        self._bias: np.ndarray | None = None
+        self._bias: list[float] | None = None
         self._samples = 0
         self._lost = 0
 
@@ -79,28 +79,32 @@ class ArmEstimator:
             return state
         gap, self._lost = self._lost, 0
         state.in_contact = in_contact
-        measured = np.asarray(torques, dtype=float)
-        link_angles = np.asarray(angles, dtype=float) - measured / self._stiffness
-        gravity = self.kinematics.gravity_torques(link_angles)
-        external = gravity - measured
+        # plain floats: every sample, numpy on 4-vectors costs more than the arithmetic (the same IEEE operations)
+        measured = [float(x) for x in torques]
+        link_angles = [float(a) - x / k for a, x, k in zip(angles, measured, self._stiffness)]
+        gravity = self.kinematics.gravity_floats(link_angles)
+        external = [g - x for g, x in zip(gravity, measured)]
         if inertial is not None:
-            external = external + np.asarray(inertial, dtype=float)
-        if self._bias is None:
-            self._bias = external.copy()
+            external = [e + float(i) for e, i in zip(external, inertial)]
+        bias = self._bias
+        if bias is None:
+            bias = self._bias = list(external)
         elif not in_contact:
-            self._bias += self._bias_gain * (external - self._bias)
+            gain = self._bias_gain
+            bias = self._bias = [b + gain * (e - b) for b, e in zip(bias, external)]
         if self._filtered is None:      # the filters start at the first sample, not at zero
-            self._torque_filter.start_at(list(measured))
-            self._angle_filter.start_at(list(link_angles))
+            self._torque_filter.start_at(measured)
+            self._angle_filter.start_at(link_angles)
         elif gap:
             self._bridge_filters(gap, measured, link_angles)
-        filtered = self._torque_filter(list(measured))
-        rates = np.zeros(JOINTS) if self._filtered is None else \
-            (np.asarray(filtered) - np.asarray(self._filtered)) / self.sample_time
+        step = self.sample_time
+        filtered = self._torque_filter(measured)
+        rates = [0.0] * JOINTS if self._filtered is None else \
+            [(a - b) / step for a, b in zip(filtered, self._filtered)]
         self._filtered = filtered
-        angles = self._angle_filter(list(link_angles))
+        angles = self._angle_filter(link_angles)
         previous = angles if self._filtered_angles is None else self._filtered_angles
-        state.link_rates = [(a - b) / self.sample_time for a, b in zip(angles, previous)]
+        state.link_rates = [(a - b) / step for a, b in zip(angles, previous)]
         state.filtered_torques, state.filtered_angles = filtered, angles
         self._filtered_angles = angles
         self._last_readings = (measured, link_angles)
@@ -108,19 +112,18 @@ class ArmEstimator:
         state.valid, state.settled = True, self._samples > self.warmup
         state.link_angles, state.measured_torques, state.gravity_torques = link_angles, measured, gravity
         state.external_torques = external
-        state.residual, state.torque_rates = external - self._bias, rates
+        state.residual, state.torque_rates = [e - b for e, b in zip(external, bias)], rates
         return state
 
-
-    def _bridge_filters(self, gap: int, measured: np.ndarray, link_angles: np.ndarray) -> None:
+    def _bridge_filters(self, gap: int, measured: list[float], link_angles: list[float]) -> None:
         """Step the filters through the `gap` lost samples on the line between the readings either side: their
         rates then span one sample, not the gap (which, through the link damping, kicked the arm into a false
         contact after a 5 ms dropout)."""
         last_measured, last_angles = self._last_readings
         for k in range(1, gap + 1):
             share = k / (gap + 1)
-            self._filtered = self._torque_filter(list(last_measured + share * (measured - last_measured)))
-            self._filtered_angles = self._angle_filter(list(last_angles + share * (link_angles - last_angles)))
+            self._filtered = self._torque_filter([a + share * (b - a) for a, b in zip(last_measured, measured)])
+            self._filtered_angles = self._angle_filter([a + share * (b - a) for a, b in zip(last_angles, link_angles)])
 
 
 @register_detector("torque", robots=("arm",))
@@ -134,12 +137,12 @@ class JointTorqueTest(Detector):
     def __init__(self, preset: Preset, threshold: float | None = None):
         super().__init__(preset, threshold)
         lsb = preset.model.torque_lsb
-        self._scale = np.array([lsb[-1] / value for value in lsb])
+        self._scale = tuple(lsb[-1] / value for value in lsb)
 
     def _evaluate(self, state: ArmState) -> float:
         if not (state.valid and state.settled):
             return NAN
-        return float(np.max(np.abs(state.residual) * self._scale))
+        return max(abs(r) * k for r, k in zip(state.residual, self._scale))
 
 
 @register_detector("torque_rate", robots=("arm",))
@@ -152,7 +155,7 @@ class TorqueRate(Detector):
     def _evaluate(self, state: ArmState) -> float:
         if not (state.valid and state.settled):
             return NAN
-        return float(np.max(np.abs(state.torque_rates)))
+        return max(abs(rate) for rate in state.torque_rates)
 
 
 @register_detector("mo", robots=("arm",))

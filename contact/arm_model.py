@@ -35,9 +35,12 @@ class ArmModel:
 
 
 class ArmKinematics:
-    """Frames, points, Jacobians and the rigid-body terms of the chain at a configuration q (link angles)."""
+    """Frames, points, Jacobians and the rigid-body terms of the chain at a configuration q (link angles). The hot
+    terms (gravity torques, point Jacobians, M x and the momentum observer's) run in C (`contact._arm_chain`, the
+    same operations in the same order: the same doubles); `compiled=False` runs this module's Python, their
+    reference (tests/test_contact_arm_chain.py holds one to the other)."""
 
-    def __init__(self, model: ArmModel):
+    def __init__(self, model: ArmModel, compiled: bool = True):
         self.model = model
         half = 0.5 * math.pi
         rows = ((0.0, 0.0, 0.0), (-half, 0.0, -half), (-half, model.upper_length, -half), (-half, 0.0, 0.0))
@@ -51,6 +54,7 @@ class ArmKinematics:
         self._weights = tuple((frame, mass, tuple(float(c) for c in com)) for frame, mass, com, _ in self._bodies)
         self._float_bodies = tuple((frame, mass, tuple(float(c) for c in com), tuple(float(x) for x in inertia.diagonal()))
                                    for frame, mass, com, inertia in self._bodies)
+        self._compiled = _compiled_chain(self._rows, self._float_bodies, model.g) if compiled else None
 
     def chain(self, q: Sequence[float]) -> list[tuple[tuple[float, ...], tuple[float, float, float]]]:
         """(rotation as a row-major 9-tuple, origin) of DH frames 1..4 in the base, in plain floats: the hot
@@ -89,6 +93,8 @@ class ArmKinematics:
     def point_jacobian(self, q: Sequence[float], frame: int, local: Sequence[float],
                        frames: list[np.ndarray] | None = None) -> np.ndarray:
         """∂p/∂q (3 × 4) of a point fixed in frame `frame`: joint j moves it by z_j × (p − o_j) for j ≤ frame."""
+        if frames is None and self._compiled is not None:
+            return np.reshape(self._compiled.point_jacobian(q, frame, local), (3, JOINTS))
         if frames is None:              # the floats' chain: np.cross on 3-vectors costs ten times as much
             chain = self.chain(q)
             point = _transform(*chain[frame], tuple(float(c) for c in local))
@@ -104,9 +110,18 @@ class ArmKinematics:
             jacobian[:, j] = np.cross(frames[j][:3, 2], point - frames[j][:3, 3])
         return jacobian
 
+    def gravity_floats(self, q: Sequence[float]) -> Sequence[float]:
+        """τ_g(q) as plain floats: the node's every-sample form of `gravity_torques` (a numpy array costs more to
+        build than the C takes to compute it)."""
+        if self._compiled is not None:
+            return self._compiled.gravity_torques(q)
+        return tuple(self.gravity_torques(q))
+
     def gravity_torques(self, q: Sequence[float]) -> np.ndarray:
         """τ_g(q) = ∂V/∂q = −Σ m J_comᵀ g⃗: the joint torques that hold the arm still (paper 2 eq. 8, generalised).
         Joint j's share of a link's weight m g⃗ at c is −m g⃗ · (z_j × (c − o_j))."""
+        if self._compiled is not None:
+            return np.array(self._compiled.gravity_torques(q))
         chain = self.chain(q)
         gx, gy, gz = self.model.g
         torque = [0.0] * JOINTS
@@ -140,6 +155,8 @@ class ArmKinematics:
         velocity v and rate ω, w_k = Σ_{j≤k} q̇_j z_j and u_k = Σ_{j≤k} q̇_j z_j × (c − o_j):
         ∂v/∂q_k = w_k × (z_k × r) + z_k × (v − u_k), ∂ω/∂q_k = z_k × (ω − w_k), and the world inertia turns too,
         adding (I ω)·(ω × z_k)."""
+        if self._compiled is not None:
+            return self._compiled.momentum_terms(q, rate)
         chain = self.chain(q)
         axes = [(rotation[2], rotation[5], rotation[8]) for rotation, _ in chain]
         origins = [origin for _, origin in chain]
@@ -167,6 +184,8 @@ class ArmKinematics:
     def mass_times(self, q: Sequence[float], vector: Sequence[float]) -> list[float]:
         """M(q) x in floats without forming M: Σ m J_vᵀ(J_v x) + J_ωᵀ I_world (J_ω x) (a planned acceleration's
         inertial torques, every sample of a move)."""
+        if self._compiled is not None:
+            return list(self._compiled.mass_times(q, vector))
         chain = self.chain(q)
         axes = [(rotation[2], rotation[5], rotation[8]) for rotation, _ in chain]
         out = [0.0] * JOINTS
@@ -180,6 +199,16 @@ class ArmKinematics:
             for k in range(frame + 1):
                 out[k] += mass * _dot(linear, levers[k]) + _dot(angular, axes[k])
         return out
+
+
+def _compiled_chain(rows, bodies, gravity):
+    """The C chain of these rows and bodies; an ImportError saying how to build it when it is not built."""
+    try:
+        from contact._arm_chain import Chain
+    except ImportError as error:
+        raise ImportError("contact._arm_chain is not built: run ./dev (or pip install -e .), which compiles it, or "
+                          "build ArmKinematics(model, compiled=False)") from error
+    return Chain(rows, bodies, tuple(float(g) for g in gravity))
 
 
 def _transform(rotation: tuple[float, ...], origin: tuple[float, float, float],
