@@ -42,6 +42,7 @@ STARTUP_S = 1.0                     # s: no contact is reported before the brake
 ESTIMATION_TIMEOUT_S = 0.1          # s: the longest the stiff PD presses on after a detection for the estimate
 SKIN_FLOOR = 0.15                   # N: a taxel below is noise (half a count rms; 4 counts are 0.157 N)
 STIFFNESS_JOINT = 3                 # paper 2 estimates on joint 4 (0-based 3), the one its pose loads
+CONFIDENT = 0.9                     # the least confidence in a safe/dangerous call the admittance set follows
 MODE_IDS = {"idle": 0, "hold": 1, "move_to": 2, "trajectory": 3, "surface_follow": 4, "contact": 5,
             "estimation": 6, "admittance": 7, "safe_stop": 8, "fault": 9, "free_motion": 10}
 SENSOR_MESSAGES = ("JointTorques", "MotorAngles", "SkinTaxels1", "SkinTaxels2")
@@ -96,6 +97,7 @@ class ArmNode:
         self._detected_at = 0.0
         self.estimate: StiffnessEstimate | None = None
         self.surface: SurfaceFollower | None = None       # the surface goal's follower while one is active
+        self.fault: str | None = None                     # why the node stopped a goal (ControllerMode "fault")
         self._two_level: StiffnessEstimate | None = None        # paper 2's estimate, the fit's fallback
         self._queued_events: deque[ContactEvent] = deque()
         self._locations: deque[tuple] = deque()
@@ -166,7 +168,12 @@ class ArmNode:
             return
         if goal == "trajectory" and not self.trajectory_checker.check(data).usable:
             return
-        values = _available(codec, data, trailer=0) if goal == "surface_follow" else codec.decode(data)
+        if goal == "surface_follow":
+            values = self._surface_goal(codec, data)
+            if values is None:
+                return                             # refused: the node goes on with what it was doing
+        else:
+            values = codec.decode(data)
         if goal == "enable":
             self.enabled = bool(values[0])
             return
@@ -177,12 +184,13 @@ class ArmNode:
 
     def _apply_goal(self, goal: str, values) -> None:
         now = self._now_s()
+        if goal == "trajectory" and (self.phase != "free" or self.surface is not None):
+            return                                 # a contact holds the arm; a streamed point does not end it
+        self.fault = None
         if goal in ("hold", "move_to"):
             self._leave_contact(now)
-        elif goal == "trajectory" and self.phase != "free":
-            return                                 # a contact holds the arm; a streamed point does not end it
         if goal == "surface_follow":
-            self._follow_surface(values, now)
+            self._follow_surface(values[0], now)
         elif goal == "hold":
             self.controller.goal.hold(values[:JOINTS], now)
         elif goal == "move_to":
@@ -190,15 +198,21 @@ class ArmNode:
         elif goal == "trajectory":
             self.controller.goal.trajectory_point(values[:JOINTS], now, self.trajectory_period)
 
-    def _follow_surface(self, values, now: float) -> None:
+    def _surface_goal(self, codec, data: bytes) -> tuple[SurfaceGoal] | None:
         """Paper 2's Fig. 9 goal: force [N], speed [m/s], direction (x, y, z); one not available or out of range
-        is refused as unreadable and the node goes on with what it was doing."""
+        is counted unreadable and refused (None)."""
+        values = _available(codec, data, trailer=0)
         try:
-            goal = SurfaceGoal(values[0], values[1], tuple(values[2:5]))
+            return (SurfaceGoal(values[0], values[1], tuple(values[2:5])),)
         except ValueError:
             self.unreadable[self.goal_names["surface_follow"]] += 1
-            return
-        self._leave_contact(now)
+            return None
+
+    def _follow_surface(self, goal: SurfaceGoal, now: float) -> None:
+        """Start following (from a contact too: the follower starts where the links are meant to be), or give the
+        running follower its new goal."""
+        if self.surface is None:
+            self._leave_contact(now)
         self.surface = self.controller.follow(goal, now)
 
     def _now_s(self) -> float:
@@ -252,7 +266,9 @@ class ArmNode:
             self.phase = "admittance"
             estimate = self.estimate or self.link_fit.best() or self._two_level
             self.controller.contact(t)
-            self.controller.comply(None if estimate is None else estimate.dangerous)
+            # an estimate out of time may be poorly resolved: unless its call is sure, yield as from a hard object
+            sure = estimate is not None and estimate.confidence >= CONFIDENT
+            self.controller.comply(estimate.dangerous if sure else None)
             if estimate is not None:
                 self._send_stiffness(estimate)
             self.estimate = estimate
@@ -271,6 +287,11 @@ class ArmNode:
         touching = not guarded and any(logic.active for logic in self.bank.logic.values())
         force = self._surface_force(state) if self.surface.phase != "approach" or touching else None
         self.surface.step(None if force is None else force.force, touching)
+        if self.surface.phase in ("stopping", "lost"):
+            self.fault = (f"surface_follow: no surface within {self.preset.control.surface_search_distance} m "
+                          "along the approach or below the touch")
+        if self.surface.phase == "lost":
+            self._leave_contact(state.t)           # the links hold where the follower came to rest
 
     def _surface_force(self, state):
         kinematics = self.bank.estimator.kinematics
@@ -307,8 +328,8 @@ class ArmNode:
     def _planned_inertia(self, t: float) -> list[float] | None:
         """M(q_d) q̈_d of the goal's planned acceleration (None outside a move's ramps, and in a contact, where the
         goal stops)."""
-        if self.surface is not None:       # the approach's ramp is planned; a force loop's response is not
-            if self.surface.phase != "approach":
+        if self.surface is not None:       # the approach's and the stop's ramps are planned; a force loop's not
+            if self.surface.phase not in ("approach", "stopping"):
                 return None
             return self.bank.estimator.kinematics.mass_times(self.surface.q, self.surface.acceleration)
         if self.controller is None or self.phase == "admittance":
@@ -379,7 +400,8 @@ class ArmNode:
         elapsed = max((t_ns - self._previous_angles_ns) * 1e-9, self.sample_time) if self._previous_angles else 1.0
         motor_rates = [(a - b) / elapsed for a, b in zip(angles, previous)]
         self._previous_angles, self._previous_angles_ns = angles, t_ns
-        if not self.enabled and self.controller.goal.kind != "hold":
+        if not self.enabled and (self.controller.goal.kind != "hold" or self.surface is not None):
+            self._leave_contact(t_ns * 1e-9)       # disabled: hold, a surface follower too
             self.controller.goal.hold(state.link_angles, t_ns * 1e-9)
         torques = self.controller.command(t_ns * 1e-9, angles, motor_rates, state.link_rates, state.residual)
         self._last_command = torques + [0.0] * JOINTS
@@ -418,6 +440,8 @@ class ArmNode:
     def _mode(self) -> str:
         if self.stopped:
             return "safe_stop"
+        if self.fault is not None:
+            return "fault"
         if self.surface is not None:
             return "surface_follow"
         if self.phase != "free":

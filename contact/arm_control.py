@@ -28,6 +28,7 @@ class ArmControl:
     max_acceleration: float                             # rad/s², how fast a move gets up to its speed
     surface_approach_speed: float                       # m/s, the forearm's end going down onto a surface
     surface_force_time: float                           # s, the time constant of the surface's normal-force loop
+    surface_search_distance: float                      # m, the farthest the end goes along −n̂ for a surface
 
 
 class JointGoal:
@@ -152,27 +153,37 @@ class ArmController:
         self._frozen: np.ndarray | None = None
 
     def contact(self, t: float) -> None:
-        """A contact is detected: the goal stops where it is (the stiff PD holds it while the stiffness is
-        estimated)."""
+        """The estimate is in: the goal stops where it is, and holds there (a move must not go on underneath, to
+        be stepped to by the next goal)."""
         if self._frozen is None:
             self._frozen, _ = self.goal.at(t)
+            self.goal.hold(self._frozen, t)
 
     def comply(self, dangerous: bool | None) -> None:
         """The object is known (or not, None: treated as dangerous): yield with the admittance set of its class."""
         parameters = self.control.safe_admittance if dangerous is False else self.control.hard_admittance
         self.admittance = Admittance(parameters, self.sample_time)
 
-    def free(self, t: float | None = None) -> None:
-        """A new goal: back to free motion (from where a surface follower left the links, at time t)."""
-        if self.surface is not None and t is not None:
+    def free(self, t: float) -> None:
+        """A new goal: back to free motion from where the links are meant to be now: the surface follower's path,
+        or the stopped goal plus the admittance's yield."""
+        if self.surface is not None:
             self.goal.hold(self.surface.q, t)
+        elif self._frozen is not None:
+            offset = self.admittance.offset if self.admittance is not None else [0.0] * JOINTS
+            self.goal.hold([q + o for q, o in zip(self._frozen, offset)], t)
         self._frozen, self.admittance, self.surface = None, None, None
 
     def follow(self, goal: SurfaceGoal, t: float) -> SurfaceFollower:
-        """Follow a surface from where the goal has the links now."""
-        start, _ = self.goal.at(t)
+        """Follow a surface from where the links are meant to be now; a follower already running takes the new goal
+        and keeps what it learnt of the surface."""
+        if self.surface is not None and self.surface.phase != "lost":
+            self.surface.retarget(goal)
+            return self.surface
         self.free(t)
-        settings = SurfaceSettings(self.control.surface_approach_speed, self.control.surface_force_time)
+        start, _ = self.goal.at(t)
+        settings = SurfaceSettings(self.control.surface_approach_speed, self.control.surface_force_time,
+                                   self.control.surface_search_distance)
         self.surface = SurfaceFollower(self.kinematics, self._stiffness, self._gains, settings, goal, start,
                                        self.sample_time, self.control.max_acceleration)
         return self.surface

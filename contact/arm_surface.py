@@ -15,8 +15,11 @@ from contact.arm_model import FOREARM, ArmKinematics
 NORMAL_FROM_FORCE = 0.3
 #: how close to the setpoint [fraction] the force must first come before the sliding starts
 SLIDE_WHEN_WITHIN = 0.2
-#: damping of the least-squares inverse of the 3 × 4 Jacobian [m], against a pose near a singularity (0.1 % of
-#: the speed off its direction where the Jacobian is weakest, σ_min ≈ 0.16 m)
+#: a goal direction whose part along the surface is shorter than this (of a unit vector) names no direction on
+#: it: the follower presses in place rather than slide along the noise in n̂
+MIN_TANGENT = 0.2
+#: damping of the least-squares inverse of the 3 × 4 Jacobian [m], against a pose near a singularity (λ²/σ_min²
+#: = 0.004 % of the speed lost where the Jacobian is weakest, σ_min ≈ 0.16 m)
 DAMPING = 1e-3
 
 
@@ -40,18 +43,22 @@ class SurfaceGoal:
 
 @dataclass(frozen=True)
 class SurfaceSettings:
-    """From [control]: the speed [m/s] at which the forearm's end goes down to find the surface, and the time
-    constant [s] of the normal force's loop on the arm's own compliance at the contact."""
+    """From [control]: the speed [m/s] at which the forearm's end goes down to find the surface, the time constant
+    [s] of the normal force's loop on the arm's own compliance at the contact, and the farthest [m] the end may go
+    along −n̂ looking for the surface (from the start, or from the touch once pressing: a table's edge)."""
 
     approach_speed: float
     force_time: float
+    search_distance: float
 
 
 class SurfaceFollower:
     """q_d(t) for one surface goal: "approach" along −n̂ (n̂ starts as up, against gravity) until the caller says
     the contact is there, then "press" the normal force toward its setpoint, then "slide" along the goal's
-    direction projected on the surface while the force loop holds the setpoint. The contact point is the forearm's
-    end on its surface, facing the surface. The force loop moves the point along n̂ at (F_n − F_set)·gain, with the
+    direction projected on the surface while the force loop holds the setpoint. Once the end has gone
+    `search_distance` along −n̂ without finding the surface, or beyond the touch without the force, it is
+    "stopping" (its speed ramped down as smoothly as it ramps up) and then "lost" (q_d held). The
+    contact point is the forearm's rounded end. The force loop moves the point along n̂ at (F_n − F_set)·gain, with the
     gain 1/(force_time·k_n) from k_n, the arm's stiffness at that point along n̂ (joint springs in series with the
     motor PD): a stiff object in series adds compliance and only slows the loop."""
 
@@ -73,6 +80,7 @@ class SurfaceFollower:
         self.max_acceleration = max_acceleration
         self._phase_samples = 0
         self._ramp_time: float | None = None
+        self._depth = 0.0           # m along −n̂ the end was steered, from the start (approach) or the touch
         self._end = (0.0, -kinematics.model.fore_length, 0.0)
         self.point = self.contact_point()
 
@@ -88,6 +96,9 @@ class SurfaceFollower:
         """One sample: the force on the arm at the contact point in the base frame [N] (None: no estimate this
         sample) and whether the contact is detected. Returns (q_d, q̇_d)."""
         goal = self.goal
+        if self.phase == "lost":
+            self.rate, self.acceleration = np.zeros(len(self.q)), np.zeros(len(self.q))
+            return self.q, self.rate
         if force is not None:
             self._learn(np.asarray(force, dtype=float))
         if self.phase == "approach" and touching:
@@ -99,6 +110,11 @@ class SurfaceFollower:
         # −n̂: it moves as the centre does, so that is the point to steer
         jacobian = self.kinematics.point_jacobian(self.q, FOREARM, self._end)
         point_velocity = self._point_velocity(jacobian)
+        self._depth -= float(point_velocity @ self.normal) * self.sample_time
+        if self._depth > self.settings.search_distance and self.phase != "stopping":
+            self._stop_velocity = point_velocity
+            self._enter("stopping")
+            point_velocity = self._point_velocity(jacobian)
         rate = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + DAMPING**2 * np.eye(3), point_velocity)
         self.acceleration = (rate - self.rate) / self.sample_time
         self.rate = rate
@@ -106,7 +122,17 @@ class SurfaceFollower:
         self.point = self.contact_point()
         return self.q, self.rate
 
+    def retarget(self, goal: SurfaceGoal) -> None:
+        """A new goal while following: its force, speed and direction, with the surface learnt so far (a slide
+        ramps to its new speed)."""
+        self.goal = goal
+        self._direction = np.asarray(goal.direction, dtype=float) / np.linalg.norm(goal.direction)
+        if self.phase == "slide":
+            self._enter("press")
+
     def _enter(self, phase: str) -> None:
+        if phase == "press" and self.phase == "approach":
+            self._depth = 0.0
         self.phase, self._phase_samples, self._ramp_time = phase, 0, None
 
     def _ramp(self, jacobian: np.ndarray, speed: float) -> float:
@@ -134,9 +160,15 @@ class SurfaceFollower:
     def _tangent(self) -> np.ndarray:
         along = self._direction - (self._direction @ self.normal) * self.normal
         length = np.linalg.norm(along)
-        return along / length if length > 0.0 else along
+        return along / length if length >= MIN_TANGENT else np.zeros(3)
 
     def _point_velocity(self, jacobian: np.ndarray) -> np.ndarray:
+        if self.phase == "stopping":                 # the ramp down to rest, as smooth as the ramps up
+            speed = float(np.linalg.norm(self._stop_velocity))
+            share = self._ramp(jacobian, speed)
+            if share >= 1.0:
+                self._enter("lost")
+            return (1.0 - share) * self._stop_velocity
         if self.phase == "approach":
             speed = self.settings.approach_speed
             return -speed * self._ramp(jacobian, speed) * self.normal

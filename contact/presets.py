@@ -186,7 +186,8 @@ _CONTROL_CHECKS: dict[str, tuple[typing.Callable[[Any], bool], str]] = {
     **{name: (lambda v: all(x > 0.0 for x in v), "every value must be > 0")
        for name in ("safe_admittance", "hard_admittance")},
     **{name: (lambda v: v > 0.0, "must be > 0") for name in ("max_speed", "max_acceleration",
-                                                              "surface_approach_speed", "surface_force_time")},
+                                                              "surface_approach_speed", "surface_force_time",
+                                                              "surface_search_distance")},
 }
 
 

@@ -63,7 +63,6 @@ class LinkStiffnessFit:
         self._rows: list[tuple[float, float, float, float]] = []
         self._targets: list[float] = []
         self._start: tuple | None = None
-        self._best: tuple[float, float, int] | None = None
 
     @property
     def window(self) -> int:
@@ -75,8 +74,9 @@ class LinkStiffnessFit:
         """One sample: q̂ [rad], the joint's τ_J − τ_g(q̂) [N·m] (the measured torque less gravity, no bias or
         planned inertia removed), the s-signed static contact torque [N·m], the sense s (±1) and the skin's lever
         P_C [m] (None: the model's). Returns the estimate on the sample that makes it good enough, else None."""
-        if self.finished or not (math.isfinite(t) and math.isfinite(static_torque)):
-            return None
+        if self.finished or not (math.isfinite(t) and math.isfinite(static_torque) and math.isfinite(link_torque)
+                                 and all(map(math.isfinite, link_angles))):
+            return None                            # a lost sample: the trapezoids bridge it by its width
         tau_low, lsb = self.model.tau_low, self.model.torque_lsb
         if static_torque < tau_low - 2.0 * lsb or (self._start is None and static_torque < tau_low):
             self._close()

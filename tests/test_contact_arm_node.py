@@ -16,6 +16,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import arm_oracle as oracle  # noqa: E402
+from contact.stiffness import TABLE_2_MATERIALS  # noqa: E402
 from harness.plan.loader import load_plan_data  # noqa: E402
 from harness.runner import RunOptions, run_plan  # noqa: E402
 
@@ -208,7 +209,8 @@ def test_a_push_that_starts_inside_the_start_up_guard_is_acted_on_when_it_ends(t
                                                  ("rubber", "dangerous")])
 def test_the_classes_hold_at_other_levers_and_speeds(material, dangerous, lever, speed, tmp_path, built_fmus):
     """Nothing tuned to the plans' P_C = 0.175 m at 0.1 rad/s: the ball elsewhere on the skin, the joint faster or
-    slower, and each material still comes out on its side of paper 2's safe/dangerous line."""
+    slower, and each material still comes out on its side of paper 2's safe/dangerous line, its stiffness within
+    the issue's 25 % (the skin's lever enters squared)."""
     q, x4 = joint_4_only_pose()
     plan = material_plan(material, speed)
     centre = oracle.point(q, FORE, [0.03, -lever, 0.0]) + BALL * x4
@@ -217,6 +219,8 @@ def test_the_classes_hold_at_other_levers_and_speeds(material, dangerous, lever,
     reports = _reports(tmp_path / f"arm-{material}")
     (stiffness,) = [value for _, value in reports["StiffnessEstimate"]]
     assert stiffness["StiffnessDangerous"] == dangerous
+    truth = dict(TABLE_2_MATERIALS)[material]
+    assert abs(stiffness["StiffnessObject"] / truth - 1.0) < 0.25
 
 
 def test_surface_following_holds_the_force_on_a_tilted_table_at_another_pose_force_and_speed(tmp_path, built_fmus):
@@ -245,3 +249,35 @@ def test_surface_following_holds_the_force_on_a_tilted_table_at_another_pose_for
     slid = points[-1] - points[0]
     assert np.linalg.norm(slid) > 0.03 * 1.5 * 0.9                    # it slid at about its speed
     assert abs(np.dot(slid, normal)) < 0.002 * np.linalg.norm(slid)   # along the tilted table, not into it
+
+
+def test_a_surface_never_found_ends_in_a_fault_with_the_arm_held(tmp_path, built_fmus):
+    """No table under the arm: the approach goes the preset's search distance down, then the node reports
+    `fault` and holds the links there instead of driving on into the elbow's singular pose."""
+    plan = {"plan": {"name": "arm-no-surface", "plant": "arm", "duration": 8.0, "seed": 13},
+            "plant": {"params": {"q_start_1": -0.3, "q_start_4": 1.5}},
+            "operator": {"goal": "surface_follow", "force": 2.0, "speed": 0.02, "direction": [0.0, 1.0, 0.0],
+                         "at": 1.0},
+            "dut": {"node": "contact.arm:ArmNode", "preset": "paper2"}}
+    run_plan(load_plan_data(plan, "generated.toml"), RunOptions(out_dir=str(tmp_path)))
+    reports = _reports(tmp_path / "arm-no-surface")
+    states = [(t, str(value["ControllerState"])) for t, value in reports["ControllerMode"]]
+    faulted = [t for t, state in states if state == "fault"]
+    assert faulted and all(state == "fault" for t, state in states if t >= faulted[0])
+    assert "ContactEvent" not in reports
+    import pyarrow.parquet as pq
+    traces = pq.read_table(tmp_path / "arm-no-surface" / "traces.parquet").to_pydict()
+    end = np.array([oracle.point([traces[f"truth.q_{i}"][k] for i in range(1, 5)], FORE, [0.0, -0.30, 0.0])
+                    for k in (999, round(faulted[0] * 1000) + 200, len(traces["time"]) - 1)])
+    went_down = end[1, 0] - end[0, 0]                  # x0 points down
+    assert 0.045 < went_down < 0.056                   # the search distance, 5 cm
+    assert np.linalg.norm(end[2] - end[1]) < 0.002     # and held there
+
+
+def test_a_sponge_is_pushed_further_than_aluminium(tmp_path, built_fmus):
+    """Paper 2 Fig. 7: the same approach at 0.1 rad/s goes millimetres into the sponge and hardly into aluminium."""
+    depth = {}
+    for material in ("sponge", "aluminium"):
+        result, _, _ = run(material, tmp_path / material)
+        depth[material] = {m.name: m.value for m in result.measurements}["admittance.penetration"]
+    assert depth["sponge"] > 1e-3 and depth["sponge"] > 20.0 * depth["aluminium"]

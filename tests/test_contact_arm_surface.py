@@ -22,7 +22,8 @@ UP = np.array([-1.0, 0.0, 0.0])             # x0 points down
 
 
 def follower(force=2.0, speed=0.02, direction=(0.0, 0.6, 0.8), start=START) -> SurfaceFollower:
-    settings = SurfaceSettings(CONTROL.surface_approach_speed, CONTROL.surface_force_time)
+    settings = SurfaceSettings(CONTROL.surface_approach_speed, CONTROL.surface_force_time,
+                               CONTROL.surface_search_distance)
     return SurfaceFollower(KINEMATICS, PRESET.model.K_J, CONTROL.stiffness, settings,
                            SurfaceGoal(force, speed, direction), start, T, CONTROL.max_acceleration)
 
@@ -133,3 +134,70 @@ def test_a_wild_force_estimate_moves_the_point_no_faster_than_the_approach():
 def test_a_goal_out_of_range_is_refused_by_name(goal, message):
     with pytest.raises(ValueError, match=message):
         SurfaceGoal(*goal)
+
+
+def test_a_surface_never_found_ends_in_lost_with_the_links_held():
+    surface = follower()
+    search = CONTROL.surface_search_distance
+    start = point(surface)
+    for _ in range(round(1.5 * search / CONTROL.surface_approach_speed / T)):
+        surface.step(None, touching=False)
+        assert np.abs(surface.acceleration).max() <= 1.02 * CONTROL.max_acceleration     # it stops smoothly
+    assert surface.phase == "lost"
+    went = float((start - point(surface)) @ UP)
+    assert search < went < search + 0.005          # and the ramp down adds half its length at the approach speed
+    held = surface.q.copy()
+    surface.step(None, touching=True)
+    assert np.array_equal(surface.q, held) and not surface.rate.any()
+
+
+def test_a_table_that_ends_under_the_slide_is_lost_not_chased():
+    """The force falls to nothing past the table's edge: the loop goes down after it, at most the search distance."""
+    surface = follower(force=2.0, speed=0.02, direction=(0.0, 1.0, 0.0))
+    height = float(UP @ point(surface)) - 0.002
+    edge = point(surface)[1] + 0.01                    # 1 cm along the slide
+    for _ in range(round(10.0 / T)):
+        on_table = point(surface)[1] < edge
+        force = surface_force(surface, height, 1.0 / 8563) if on_table else np.zeros(3)
+        normal_force = float(force @ UP)
+        touched = surface.phase != "approach"          # from the touch on, the node estimates a force every sample
+        surface.step(force if touched or normal_force > 0.0 else None, touching=normal_force > 0.05)
+        if surface.phase == "lost":
+            break
+    assert surface.phase == "lost"
+    # below the table: the search from the touch, the 2 mm pressed in, and the ramp down of the slide's speed
+    assert height - float(UP @ point(surface)) < CONTROL.surface_search_distance + 0.01
+
+
+def test_a_direction_along_the_normal_presses_in_place():
+    surface = follower(force=2.0, speed=0.02, direction=(1.0, 0.008, 0.0))    # down, the DBC's least step aside
+    forces, points = run_on_surface(surface, 4.0)
+    assert surface.phase == "slide"
+    assert np.linalg.norm(points[-1] - points[-1001]) < 1e-4
+    assert abs(forces[-1] - 2.0) < 0.02
+
+
+def test_a_new_goal_while_sliding_keeps_the_learnt_normal_and_ramps_to_its_speed():
+    tilt = math.radians(6.0)
+    normal = np.array([-math.cos(tilt), 0.0, math.sin(tilt)])
+    surface = follower(force=2.0, speed=0.02, direction=(0.0, 1.0, 0.0))
+    run_on_surface(surface, 4.0, normal=normal)
+    learnt = surface.normal.copy()
+    surface.retarget(SurfaceGoal(3.0, 0.03, (0.0, -1.0, 0.0)))
+    assert np.array_equal(surface.normal, learnt) and surface.phase == "press"
+    height = float(normal @ point(surface))
+    for _ in range(3000):
+        force = surface_force(surface, height, 1.0 / 8563, normal)
+        surface.step(force, touching=True)
+    assert surface.phase == "slide" and abs(surface.normal_force - 3.0) < 0.1
+
+
+def test_a_wild_lateral_force_while_sliding_moves_the_point_no_faster_than_goal_and_approach():
+    surface = follower(force=2.0, speed=0.02, direction=(0.0, 1.0, 0.0))
+    run_on_surface(surface, 3.0)
+    assert surface.phase == "slide"
+    end = (0.0, -PRESET.model.fore_length, 0.0)      # the end's centre: the facing point turns with n̂
+    before = KINEMATICS.point(surface.q, FOREARM, end)
+    surface.step(np.array([3e5, 1e6, -1e6]), touching=True)
+    speed = np.linalg.norm(KINEMATICS.point(surface.q, FOREARM, end) - before) / T
+    assert speed <= 1.01 * math.hypot(0.02, CONTROL.surface_approach_speed)

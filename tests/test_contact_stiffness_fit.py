@@ -94,7 +94,7 @@ def test_at_the_papers_resolution_the_error_it_reports_is_the_error_it_makes(sti
     assert estimate is not None
     error = estimate.k_o / stiffness - 1.0
     assert abs(error) < 0.25
-    assert abs(error) < 4.0 * estimate.k_o_error and estimate.k_o_error <= 0.05
+    assert abs(error) < 3.0 * estimate.k_o_error and estimate.k_o_error <= 0.05
     assert estimate.confidence > 0.99          # 282 .. 7224 lie far from the 3.1e3 N/m boundary in log k
 
 
