@@ -509,11 +509,29 @@ class ArmNode:
 
 def _available(codec, data: bytes, trailer: int = 2) -> list[float]:
     """A frame's data values, NaN where a signal carries its not-available raw value (a sender's dropout); the
-    last `trailer` signals (a sensor frame's counter and checksum) left out."""
-    raws, values = codec.decode_raw(data), codec.decode(data)
+    last `trailer` signals (a sensor frame's counter and checksum) left out. One decode: the raws are read only
+    when a value equals what the codec itself decodes a not-available raw to."""
     width = len(codec.signal_names) - trailer
-    return [math.nan if raw == missing else value
-            for raw, value, missing in zip(raws[:width], values[:width], codec.not_available[:width])]
+    values = codec.decode(data)[:width]
+    if _not_available_values(codec).isdisjoint(values):
+        return list(values)
+    raws = codec.decode_raw(data)
+    return [math.nan if raw == na else value
+            for raw, value, na in zip(raws[:width], values, codec.not_available[:width])]
+
+
+_NOT_AVAILABLE: dict[object, frozenset] = {}
+
+
+def _not_available_values(codec) -> frozenset:
+    """The physical values the codec decodes its signals' not-available raws to, once per codec."""
+    values = _NOT_AVAILABLE.get(codec)
+    if values is None:
+        raws = [0 if na is None else na for na in codec.not_available]
+        decoded = codec.decode(codec.encode_raw(raws))
+        values = _NOT_AVAILABLE[codec] = frozenset(value for na, value in zip(codec.not_available, decoded)
+                                                   if na is not None)
+    return values
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -55,8 +55,8 @@ class ArmEstimator:
         self._restart()
 
     def _restart(self) -> None:
-        self._torque_filter = ResidualFilter(JOINTS, self._coefficient)
-        self._angle_filter = ResidualFilter(JOINTS, self._coefficient)
+        # one filter over the torques and the link angles side by side (one call a sample, not two)
+        self._filter = ResidualFilter(2 * JOINTS, self._coefficient)
         self._filtered: Sequence[float] | None = None
         self._last_readings: tuple[list[float], list[float]] | None = None
         self._filtered_angles: Sequence[float] | None = None
@@ -93,16 +93,15 @@ class ArmEstimator:
             gain = self._bias_gain
             bias = self._bias = [b + gain * (e - b) for b, e in zip(bias, external)]
         if self._filtered is None:      # the filters start at the first sample, not at zero
-            self._torque_filter.start_at(measured)
-            self._angle_filter.start_at(link_angles)
+            self._filter.start_at(measured + link_angles)
         elif gap:
             self._bridge_filters(gap, measured, link_angles)
         step = self.sample_time
-        filtered = self._torque_filter(measured)
+        both = self._filter(measured + link_angles)
+        filtered, angles = both[:JOINTS], both[JOINTS:]
         rates = [0.0] * JOINTS if self._filtered is None else \
             [(a - b) / step for a, b in zip(filtered, self._filtered)]
         self._filtered = filtered
-        angles = self._angle_filter(link_angles)
         previous = angles if self._filtered_angles is None else self._filtered_angles
         state.link_rates = [(a - b) / step for a, b in zip(angles, previous)]
         state.filtered_torques, state.filtered_angles = filtered, angles
@@ -122,8 +121,9 @@ class ArmEstimator:
         last_measured, last_angles = self._last_readings
         for k in range(1, gap + 1):
             share = k / (gap + 1)
-            self._filtered = self._torque_filter([a + share * (b - a) for a, b in zip(last_measured, measured)])
-            self._filtered_angles = self._angle_filter([a + share * (b - a) for a, b in zip(last_angles, link_angles)])
+            both = self._filter([a + share * (b - a) for a, b in zip(last_measured + last_angles,
+                                                                     measured + link_angles)])
+            self._filtered, self._filtered_angles = both[:JOINTS], both[JOINTS:]
 
 
 @register_detector("torque", robots=("arm",))
