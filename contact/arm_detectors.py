@@ -7,7 +7,6 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
 
 from contact.arm_model import JOINTS, ArmKinematics
 from contact.detectors import NAN, Detector, ResidualFilter, register_detector

@@ -63,7 +63,15 @@ def _add_plans(subparsers) -> None:
     report.set_defaults(handler=run_cli.main_report)
 
 
-COMMANDS: tuple[Callable, ...] = (_add_fmus, _add_bus, _add_plans)
+def _add_campaign(subparsers) -> None:
+    from harness.campaign import cli as campaign_cli
+
+    campaign = subparsers.add_parser("campaign", help="run a campaign (plans × axes × seeds) into its result store")
+    campaign_cli.add_arguments(campaign)
+    campaign.set_defaults(handler=campaign_cli.main, takes_interrupts=True)
+
+
+COMMANDS: tuple[Callable, ...] = (_add_fmus, _add_bus, _add_plans, _add_campaign)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -117,6 +117,12 @@ def _too_deep(data: object) -> str | None:
     return None
 
 
+def validation_text(error: ValidationError) -> str:
+    """`key: reason` of a pydantic error's first problem, as a plan error shows it (campaign files use it too)."""
+    first = error.errors()[0]
+    return f"{_location(first['loc'])}: {_reason(first)}"
+
+
 def _location(loc: tuple) -> str:
     parts: list[str] = []
     for item in loc:

@@ -1,0 +1,178 @@
+"""A campaign's runs on Dask distributed: a LocalCluster of worker processes by default, or any running scheduler by
+its address. A run is the pure `run_plan` of its resolved plan on a worker, which returns the run's row (and writes
+the run's outputs under the store only when asked); the client stores each row as it comes. A run that ends in
+error is a row with its reason; a worker that dies under a run is retried once on another, then recorded; a signal
+stops the campaign with every finished run stored, and the next call runs the rest."""
+from __future__ import annotations
+
+import logging
+import math
+import sys
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from harness.campaign.resolve import ResolvedCampaign, RunSpec
+from harness.campaign.store import ResultStore
+from harness.interrupts import INTERRUPTS
+
+#: seconds the client waits for a finished run before it looks at the signals again
+POLL_S = 0.25
+
+
+@dataclass(frozen=True)
+class EngineOptions:
+    workers: int = 1
+    scheduler: str | None = None          # tcp://HOST:PORT of a running scheduler; None: a LocalCluster
+    outputs: bool = False                 # workers also write each run's folder under <store>/runs/<key>/
+    progress: bool = True
+
+
+@dataclass
+class CampaignOutcome:
+    total: int
+    stored_before: int
+    ran: int
+    errors: int
+    interrupted: bool
+    breakpoints: list[dict[str, Any]] | None = None     # a search's table
+
+
+class CampaignRunner:
+    """The cluster (or the scheduler's client) and the store for one campaign: `run(specs)` runs the specs not yet
+    stored and returns every spec's row, from the store."""
+
+    def __init__(self, campaign: ResolvedCampaign, options: EngineOptions, store: ResultStore):
+        self.campaign, self.options, self.store = campaign, options, store
+        self.outcome = CampaignOutcome(0, 0, 0, 0, False)
+        self._client = self._cluster = None
+
+    def __enter__(self) -> "CampaignRunner":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._client is not None:
+            self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+    def run(self, specs: list[RunSpec]) -> dict[str, dict[str, Any]]:
+        todo = [spec for spec in dict((spec.key, spec) for spec in specs).values() if spec.key not in self.store.keys]
+        self.outcome.total += len({spec.key for spec in specs})
+        self.outcome.stored_before += len({spec.key for spec in specs}) - len(todo)
+        if todo:
+            self._submit_and_collect(todo)
+        rows = {row["key"]: row for row in self.store.rows}
+        return {spec.key: rows[spec.key] for spec in specs if spec.key in rows}
+
+    def _submit_and_collect(self, todo: list[RunSpec]) -> None:
+        from distributed import wait
+
+        client = self._connect()
+        out_dir = str(self.store.folder / "runs") if self.options.outputs else None
+        name = self.campaign.model.campaign.name
+        futures = {client.submit(execute_run, spec, name, out_dir, key=f"run-{spec.key}", pure=False): spec
+                   for spec in todo}
+        try:
+            with client.as_current():
+                _collect(futures, self.store, self.outcome, self.options, wait)
+        except KeyboardInterrupt:
+            self.outcome.interrupted = True
+            client.cancel(list(futures))
+            raise
+
+    def _connect(self):
+        if self._client is None:
+            import dask
+            from distributed import Client, LocalCluster
+
+            # a worker dying under a run: the scheduler retries it once elsewhere, then the run's future fails
+            dask.config.set({"distributed.scheduler.allowed-failures": 1})
+            if self.options.scheduler is None:
+                self._cluster = LocalCluster(n_workers=self.options.workers, threads_per_worker=1, processes=True,
+                                             dashboard_address=None, silence_logs=logging.ERROR)
+            self._client = Client(self.options.scheduler or self._cluster, set_as_default=False)
+        return self._client
+
+
+def run_campaign(campaign: ResolvedCampaign, options: EngineOptions, store: ResultStore) -> CampaignOutcome:
+    """A static design's runs (grid, lhs), or a breakpoint search's rounds (harness.campaign.search)."""
+    from harness.campaign.search import run_search
+
+    with CampaignRunner(campaign, options, store) as runner:
+        try:
+            if campaign.model.campaign.design == "search":
+                runner.outcome.breakpoints = run_search(campaign, runner)
+            else:
+                runner.run(campaign.runs)
+        except KeyboardInterrupt:
+            runner.outcome.interrupted = True
+    return runner.outcome
+
+
+def _collect(futures: dict, store: ResultStore, outcome: CampaignOutcome, options: EngineOptions, wait) -> None:
+    from tqdm import tqdm
+
+    pending = set(futures)
+    with tqdm(total=len(pending), unit="run", disable=not options.progress, file=sys.stderr) as bar:
+        with INTERRUPTS.interruptible():
+            while pending:
+                try:
+                    done, pending = wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
+                except TimeoutError:                  # nothing finished yet: look at the signals, wait again
+                    continue
+                for future in done:
+                    row = _row_of(future, futures[future])
+                    outcome.ran += 1
+                    outcome.errors += row["verdict"] == "error"
+                    store.add(row)
+                    bar.update(1)
+
+
+def _row_of(future, run: RunSpec) -> dict[str, Any]:
+    """The worker's row, or an error row when the run never came back (its worker died twice)."""
+    try:
+        return future.result()
+    except Exception as error:   # noqa: BLE001 (KilledWorker and any failure outside run_plan: recorded)
+        return base_row(run, "") | {"verdict": "error",
+                                    "reason": f"the run did not come back: {type(error).__name__}: {error}"}
+
+
+def base_row(run: RunSpec, campaign: str) -> dict[str, Any]:
+    row: dict[str, Any] = {"key": run.key, "campaign": campaign, "plan_path": run.plan_path,
+                           "plan": run.data.get("plan", {}).get("name", ""),
+                           "seed": run.data.get("plan", {}).get("seed", 0)}
+    row.update({f"axis.{path}": value for path, value in run.point.items()})
+    return row
+
+
+def execute_run(run: RunSpec, campaign: str, out_dir: str | None) -> dict[str, Any]:
+    """On a worker: the resolved plan through `run_plan`, as a store row (axis values, verdict, reason, every
+    measurement, its limit's pass/fail where judged, and the timing). A plan or run error is a row, not a raise."""
+    import json
+
+    from harness.plan.loader import load_plan_data
+    from harness.runner import RunOptions, run_plan
+
+    row = base_row(run, campaign)
+    started = time.perf_counter()
+    try:
+        loaded = load_plan_data(run.data, run.source, json.dumps(run.data, sort_keys=True))
+        result = run_plan(loaded, RunOptions(out_dir=None if out_dir is None else str(Path(out_dir) / run.key)))
+    except Exception as error:   # noqa: BLE001 (a bad point or a failed run is a row with its reason)
+        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+        return row | {"verdict": "error", "reason": reason, "wall_time": time.perf_counter() - started,
+                      "traceback": traceback.format_exc(limit=3)}
+    row.update({"verdict": result.verdict, "reason": result.reason, "wall_time": time.perf_counter() - started,
+                "realtime_factor": _finite(result.timing.get("realtime_factor"))})
+    for measurement in result.measurements:
+        row[f"m.{measurement.name}"] = _finite(measurement.value)
+        if measurement.judged:
+            row[f"pass.{measurement.name}"] = bool(measurement.passed)
+    return row
+
+
+def _finite(value) -> float | None:
+    return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else None

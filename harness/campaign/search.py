@@ -1,0 +1,155 @@
+"""The breakpoint search (`design = "search"`): for each base plan and each combination of the other axes' values,
+the searched axis is bisected between its low and high end until the plans' expectation on one metric flips, to
+the stated tolerance; every probe is an ordinary run (keyed and stored like any other, so a second call replays the
+search from the store). Each search ends with its breakpoint and the metric on each side of it."""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+from harness.campaign.designs import other_points
+from harness.campaign.resolve import PlanResolver, ResolvedCampaign
+from harness.campaign.schema import Axis
+from harness.interrupts import INTERRUPTS
+
+BREAKPOINTS_FILE = "breakpoints.parquet"
+
+
+@dataclass
+class Bracket:
+    """One search: the other axes' point, the bracket [low, high] around the flip and each end's row."""
+
+    plan: PlanResolver
+    point: dict[str, Any]
+    low: Any
+    high: Any
+    rows: dict[Any, dict[str, Any]] = field(default_factory=dict)
+    outcome: str = ""              # why the search ended: "flipped", "no flip in the range", an error
+
+    def done(self, axis: Axis, tolerance: float) -> bool:
+        if self.outcome:
+            return True
+        if axis.integer:
+            return self.high - self.low <= max(1, round(tolerance))
+        if axis.scale == "log":
+            return self.high / self.low <= 1.0 + tolerance
+        return self.high - self.low <= tolerance
+
+    def middle(self, axis: Axis) -> Any:
+        if axis.scale == "log":
+            middle = math.sqrt(self.low * self.high)
+        else:
+            middle = 0.5 * (self.low + self.high)
+        return _value(axis, middle)
+
+
+def run_search(campaign: ResolvedCampaign, runner) -> list[dict[str, Any]]:
+    """Every search to its end, probing all brackets' middles of a round together; the breakpoint table (also
+    written to `breakpoints.parquet` beside the store)."""
+    model = campaign.model
+    axis, search = model.searched_axis(), model.search
+    brackets = [Bracket(plan, point, _value(axis, axis.low), _value(axis, axis.high))
+                for plan in campaign.plans for point in other_points(model)]
+    _probe(runner, brackets, axis, [(b, b.low) for b in brackets] + [(b, b.high) for b in brackets])
+    for bracket in brackets:
+        _start(bracket, search.expect)
+    while not INTERRUPTS.received:
+        active = [b for b in brackets if not b.done(axis, search.tolerance)]
+        if not active:
+            break
+        probes = [(b, b.middle(axis)) for b in active]
+        _probe(runner, active, axis, probes)
+        for bracket, value in probes:
+            _narrow(bracket, value, search.expect)
+    table = [_table_row(b, axis, search.expect) for b in brackets]
+    _write(runner.store.folder, table)
+    return table
+
+
+def _probe(runner, brackets: list[Bracket], axis: Axis, probes: list[tuple[Bracket, Any]]) -> None:
+    specs = [(bracket, value, bracket.plan.spec({**bracket.point, axis.path: value})) for bracket, value in probes]
+    rows = runner.run([spec for _, _, spec in specs])
+    for bracket, value, spec in specs:
+        if spec.key in rows:
+            bracket.rows[value] = rows[spec.key]
+
+
+def _passed(row: dict[str, Any] | None, expect: str) -> bool | None:
+    return None if row is None else row.get(f"pass.{expect}")
+
+
+def _start(bracket: Bracket, expect: str) -> None:
+    low, high = (_passed(bracket.rows.get(end), expect) for end in (bracket.low, bracket.high))
+    if low is None or high is None:
+        end = bracket.low if low is None else bracket.high
+        row = bracket.rows.get(end) or {}
+        bracket.outcome = (f"no pass/fail of {expect} at {end!r}: "
+                           f"{row.get('reason') or 'the plans judge no expectation on it'}")
+    elif low == high:
+        bracket.outcome = f"no flip in the range ({'passes' if low else 'fails'} at both ends)"
+
+
+def _narrow(bracket: Bracket, value: Any, expect: str) -> None:
+    passed = _passed(bracket.rows.get(value), expect)
+    if passed is None:
+        bracket.outcome = f"no pass/fail of {expect} at {value!r}"
+    elif passed == _passed(bracket.rows[bracket.low], expect):
+        bracket.low = value
+    else:
+        bracket.high = value
+
+
+def _table_row(bracket: Bracket, axis: Axis, expect: str) -> dict[str, Any]:
+    row: dict[str, Any] = {"plan_path": str(bracket.plan.plan_path)}
+    row.update({f"axis.{path}": value for path, value in bracket.point.items()})
+    flipped = not bracket.outcome
+    low, high = bracket.rows.get(bracket.low, {}), bracket.rows.get(bracket.high, {})
+    breakpoint = (math.sqrt(bracket.low * bracket.high) if axis.scale == "log" else
+                  0.5 * (bracket.low + bracket.high)) if flipped else None
+    row.update({"searched": axis.path, "expect": expect, "outcome": bracket.outcome or "flipped",
+                "breakpoint": breakpoint, "low": bracket.low, "high": bracket.high,
+                "low_passes": _passed(low, expect), "high_passes": _passed(high, expect),
+                "low_metric": low.get(f"m.{expect}"), "high_metric": high.get(f"m.{expect}"),
+                "probes": len(bracket.rows)})
+    return row
+
+
+def _value(axis: Axis, value: float) -> Any:
+    return int(round(value)) if axis.integer else float(value)
+
+
+def _write(folder, table: list[dict[str, Any]]) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    folder.mkdir(parents=True, exist_ok=True)
+    partial = folder / f".{BREAKPOINTS_FILE}.{os.getpid()}.partial"
+    with INTERRUPTS.held():
+        pq.write_table(pa.Table.from_pylist(table), partial)
+        os.replace(partial, folder / BREAKPOINTS_FILE)
+
+
+def format_table(table: list[dict[str, Any]]) -> str:
+    """The breakpoint table as text: one line per search."""
+    if not table:
+        return "no searches"
+    others = sorted({key for row in table for key in row if key.startswith("axis.")})
+    header = ["plan", *[key.removeprefix("axis.") for key in others], "breakpoint", "low (metric)", "high (metric)",
+              "probes", "outcome"]
+    lines = [header]
+    for row in table:
+        lines.append([os.path.basename(row["plan_path"]), *[_text(row.get(key)) for key in others],
+                      _text(row["breakpoint"]), f"{_text(row['low'])} ({_text(row['low_metric'])})",
+                      f"{_text(row['high'])} ({_text(row['high_metric'])})", str(row["probes"]), row["outcome"]])
+    widths = [max(len(line[k]) for line in lines) for k in range(len(header))]
+    return "\n".join("  ".join(cell.ljust(width) for cell, width in zip(line, widths)).rstrip() for line in lines)
+
+
+def _text(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
