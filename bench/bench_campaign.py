@@ -1,5 +1,5 @@
-"""Campaign throughput (issue 15): runs per hour of a 10 s Tendril plan (test_plans/tendril/static-taps-reference.toml,
-seeds as the one axis) through `harness campaign` on 1 and on 2 local Dask workers, against the same runs through
+"""Campaign throughput (issue 15): runs per hour of a 10 s Tendril plan (test_plans/tendril/static-taps-reference.toml
+run for 10 s instead of its 4, seeds as the one axis) through `harness campaign` on 1 and on 2 local Dask workers, against the same runs through
 bare `run_plan` calls in one process; the campaign's overhead per run and its scaling. Each campaign starts from an
 empty store; the cluster's start is timed apart from the runs. Prints figures; asserts nothing."""
 from __future__ import annotations
@@ -19,10 +19,12 @@ RUNS = 64
 
 
 def campaign_file(folder: Path) -> Path:
+    plan = folder / "plan.toml"
+    plan.write_text(PLAN.read_text().replace("duration = 4.0", "duration = 10.0", 1))
     path = folder / "bench.toml"
     path.write_text(f"""[campaign]
 name = "bench"
-plans = ["{PLAN}"]
+plans = ["{plan}"]
 store = "{folder / 'store'}"
 
 [[axis]]
@@ -63,7 +65,7 @@ def main() -> None:
     (start_one, one), (start_two, two) = through_campaign(1), through_campaign(2)
     per_hour = lambda seconds: RUNS / seconds * 3600.0      # noqa: E731
     print(f"Campaign throughput, {RUNS} runs of the 10 s Tendril reference plan (seeds 1..{RUNS}), the store written "
-          "after every run:")
+          "after every batch of finished runs:")
     print(f"  bare run_plan, one process:  {per_hour(bare_s):7.0f} runs/h ({bare_s / RUNS:.3f} s a run)")
     print(f"  campaign, 1 worker:          {per_hour(one):7.0f} runs/h, overhead {one / bare_s - 1.0:+.1%} a run "
           f"(target <= 10 %); the cluster started in {start_one:.1f} s")

@@ -33,8 +33,8 @@ def write(folder: Path, text: str, name: str = "campaign.toml") -> Path:
 
 
 def tiny(folder: Path, axes: str = "", extra: str = "") -> Path:
-    """A campaign of the Tendril's reference plan, 2 s of it, its store in `folder`."""
-    plan = PLAN.read_text().replace("duration = 10.0", "duration = 2.0")
+    """A campaign of the Tendril's reference plan (4 s, its taps at 1, 2 and 3 s), its store in `folder`."""
+    plan = PLAN.read_text()
     (folder / "plan.toml").write_text(plan)
     return write(folder, f"""[campaign]
 name = "tiny"
@@ -63,7 +63,7 @@ values = [1, 2]
     ("[campaign]\nname = 'x'\nplans = ['p.toml']\n[[axis]]\npath = 'fault[3].rate'\nvalues = [1.0]\n",
      "the plan has no list 'fault'"),
     ("[campaign]\nname = 'x'\nplans = ['p.toml']\n[[axis]]\npath = 'plan.seed'\nvalues = [-1]\n",
-     "plan.seed"),
+     "plan.seed: Input should be greater than or equal to 0"),
     ("[campaign]\nname = 'x'\nplans = ['p.toml']\n[[axis]]\npath = 'plan.seed'\nvalues = [1]\n"
      "[[axis]]\npath = 'plan.seed'\nvalues = [2]\n", "axis plan.seed is given twice"),
     ("[campaign\n", "not a TOML file"),
@@ -300,3 +300,58 @@ def test_a_search_needs_its_table_and_a_range_axis(tmp_path, capsys, text, messa
     assert harness_main(["campaign", str(path)]) == 2
     error = capsys.readouterr().err.strip()
     assert len(error.splitlines()) == 1 and message in error
+
+
+def test_a_column_of_mixed_kinds_is_stored_as_text_and_two_writers_merge(tmp_path):
+    import pandas as pd
+
+    first, second = ResultStore(tmp_path), ResultStore(tmp_path)
+    first.add({"key": "a", "axis.plan.seed": 1})
+    second.add({"key": "b", "axis.plan.seed": "abc"})        # a refused point's value, not a number
+    first.add({"key": "c", "axis.plan.seed": True})
+    frame = pd.read_parquet(first.path).set_index("key")
+    assert sorted(frame.index) == ["a", "b", "c"]                  # neither writer lost the other's rows
+    assert list(frame.loc[["a", "b", "c"], "axis.plan.seed"]) == ["1", "abc", "True"]
+
+
+def test_a_band_of_expectations_on_one_metric_passes_only_when_all_pass(tmp_path, built_fmus):
+    from harness.campaign.engine import execute_run
+
+    plan = PLAN.read_text() + '\n[[expect]]\nmetric = "lvn_raw.recall"\nop = "<="\nvalue = 0.5\n'
+    (tmp_path / "plan.toml").write_text(plan)
+    write(tmp_path, f'[campaign]\nname = "band"\nplans = ["plan.toml"]\nstore = "{tmp_path / "s"}"\n')
+    (run,) = load_campaign(tmp_path / "campaign.toml").runs
+    row = execute_run(run, "band", None)
+    assert row["m.lvn_raw.recall"] == 1.0 and row["pass.lvn_raw.recall"] is False
+
+
+def test_a_search_finer_than_the_axis_can_be_cut_still_ends(tmp_path, capsys, built_fmus):
+    path = tiny(tmp_path, SEARCH.replace("tolerance = 0.1", "tolerance = 1e-300"), extra='design = "search"')
+    assert harness_main(["campaign", str(path), "--workers", "2", "--no-progress"]) == 0
+    import pandas as pd
+
+    (row,) = pd.read_parquet(tmp_path / "store" / "breakpoints.parquet").to_dict("records")
+    assert row["outcome"] == "flipped" and row["probes"] < 80
+    assert row["low_passes"] and not row["high_passes"]
+
+
+def test_stored_errors_run_again_when_asked(tmp_path, capsys, built_fmus):
+    import pandas as pd
+
+    path = tiny(tmp_path, SEEDS)
+    campaign = load_campaign(path)
+    store = ResultStore(tmp_path / "store")
+    store.add({"key": campaign.runs[0].key, "verdict": "error", "reason": "the run did not come back"})
+    assert harness_main(["campaign", str(path), "--no-progress"]) == 0
+    assert "1 stored before, 1 ran now" in capsys.readouterr().out
+    assert harness_main(["campaign", str(path), "--no-progress", "--retry-errors"]) == 0
+    assert "1 ran now" in capsys.readouterr().out
+    assert set(pd.read_parquet(store.path)["verdict"]) <= {"pass", "fail"}
+
+
+def test_a_scheduler_that_does_not_answer_is_one_line_and_exit_2(tmp_path, capsys, built_fmus):
+    path = tiny(tmp_path, SEEDS)
+    assert harness_main(["campaign", str(path), "--scheduler", f"tcp://127.0.0.1:{_free_port()}",
+                         "--no-progress"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "no Dask scheduler answers" in error[0]

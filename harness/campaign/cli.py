@@ -18,6 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--store", metavar="DIR", help="the result store's folder (default: the campaign's)")
     parser.add_argument("--outputs", action="store_true",
                         help="keep every run's outputs (CAN log, traces, result.json) under <store>/runs/<key>/")
+    parser.add_argument("--retry-errors", action="store_true",
+                        help="run again the stored runs that ended in error (a dead worker, a refused point)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -27,7 +29,7 @@ def main(args: argparse.Namespace) -> int:
     if args.campaign == "schema":
         print(json.dumps(json_schema(), indent=2))
         return 0
-    from harness.campaign.engine import EngineOptions, run_campaign
+    from harness.campaign.engine import EngineOptions, SchedulerUnreachable, run_campaign
     from harness.campaign.resolve import CampaignError, load_campaign
     from harness.campaign.store import ResultStore
 
@@ -40,8 +42,15 @@ def main(args: argparse.Namespace) -> int:
     except (CampaignError, ValueError) as error:
         print(str(error), file=sys.stderr)
         return 2
-    options = EngineOptions(args.workers, args.scheduler, args.outputs, not args.no_progress)
-    outcome = run_campaign(campaign, options, store)
+    options = EngineOptions(args.workers, args.scheduler, args.outputs, not args.no_progress, args.retry_errors)
+    try:
+        outcome = run_campaign(campaign, options, store)
+    except SchedulerUnreachable as error:
+        print(str(error), file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"harness campaign: {store.folder}: cannot write the result store ({error})", file=sys.stderr)
+        return 2
     name = campaign.model.campaign.name
     if outcome.breakpoints is not None:
         from harness.campaign.search import format_table

@@ -22,12 +22,17 @@ from harness.interrupts import INTERRUPTS
 POLL_S = 0.25
 
 
+class SchedulerUnreachable(RuntimeError):
+    """The scheduler named by --scheduler does not answer (one line)."""
+
+
 @dataclass(frozen=True)
 class EngineOptions:
     workers: int = 1
     scheduler: str | None = None          # tcp://HOST:PORT of a running scheduler; None: a LocalCluster
     outputs: bool = False                 # workers also write each run's folder under <store>/runs/<key>/
     progress: bool = True
+    retry_errors: bool = False            # run again the stored runs that ended in error
 
 
 @dataclass
@@ -59,7 +64,10 @@ class CampaignRunner:
             self._cluster.close()
 
     def run(self, specs: list[RunSpec]) -> dict[str, dict[str, Any]]:
-        todo = [spec for spec in dict((spec.key, spec) for spec in specs).values() if spec.key not in self.store.keys]
+        retried = {row["key"] for row in self.store.rows if row.get("verdict") == "error"} \
+            if self.options.retry_errors else set()
+        todo = [spec for spec in dict((spec.key, spec) for spec in specs).values()
+                if spec.key not in self.store.keys or spec.key in retried]
         self.outcome.total += len({spec.key for spec in specs})
         self.outcome.stored_before += len({spec.key for spec in specs}) - len(todo)
         if todo:
@@ -77,7 +85,7 @@ class CampaignRunner:
                    for spec in todo}
         try:
             with client.as_current():
-                _collect(futures, self.store, self.outcome, self.options, wait)
+                _collect(futures, self.store, self.outcome, self.options, wait, name)
         except KeyboardInterrupt:
             self.outcome.interrupted = True
             client.cancel(list(futures))
@@ -93,7 +101,11 @@ class CampaignRunner:
             if self.options.scheduler is None:
                 self._cluster = LocalCluster(n_workers=self.options.workers, threads_per_worker=1, processes=True,
                                              dashboard_address=None, silence_logs=logging.ERROR)
-            self._client = Client(self.options.scheduler or self._cluster, set_as_default=False)
+            try:
+                self._client = Client(self.options.scheduler or self._cluster, set_as_default=False, timeout="15s")
+            except (OSError, TimeoutError) as error:
+                raise SchedulerUnreachable(f"harness campaign: no Dask scheduler answers at "
+                                           f"{self.options.scheduler}: {error}") from None
         return self._client
 
 
@@ -112,7 +124,8 @@ def run_campaign(campaign: ResolvedCampaign, options: EngineOptions, store: Resu
     return runner.outcome
 
 
-def _collect(futures: dict, store: ResultStore, outcome: CampaignOutcome, options: EngineOptions, wait) -> None:
+def _collect(futures: dict, store: ResultStore, outcome: CampaignOutcome, options: EngineOptions, wait,
+             campaign: str) -> None:
     from tqdm import tqdm
 
     pending = set(futures)
@@ -123,21 +136,22 @@ def _collect(futures: dict, store: ResultStore, outcome: CampaignOutcome, option
                     done, pending = wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
                 except TimeoutError:                  # nothing finished yet: look at the signals, wait again
                     continue
-                for future in done:
-                    row = _row_of(future, futures[future])
-                    outcome.ran += 1
-                    outcome.errors += row["verdict"] == "error"
-                    store.add(row)
-                    bar.update(1)
+                rows = [_row_of(future, futures[future], campaign) for future in done]
+                for row in rows:
+                    store.add(row, write=False)
+                store.write()                         # once per batch: the file grows with the campaign
+                outcome.ran += len(rows)
+                outcome.errors += sum(row["verdict"] == "error" for row in rows)
+                bar.update(len(rows))
 
 
-def _row_of(future, run: RunSpec) -> dict[str, Any]:
+def _row_of(future, run: RunSpec, campaign: str) -> dict[str, Any]:
     """The worker's row, or an error row when the run never came back (its worker died twice)."""
     try:
         return future.result()
     except Exception as error:   # noqa: BLE001 (KilledWorker and any failure outside run_plan: recorded)
-        return base_row(run, "") | {"verdict": "error",
-                                    "reason": f"the run did not come back: {type(error).__name__}: {error}"}
+        return base_row(run, campaign) | {"verdict": "error",
+                                          "reason": f"the run did not come back: {type(error).__name__}: {error}"}
 
 
 def base_row(run: RunSpec, campaign: str) -> dict[str, Any]:
@@ -169,8 +183,8 @@ def execute_run(run: RunSpec, campaign: str, out_dir: str | None) -> dict[str, A
                 "realtime_factor": _finite(result.timing.get("realtime_factor"))})
     for measurement in result.measurements:
         row[f"m.{measurement.name}"] = _finite(measurement.value)
-        if measurement.judged:
-            row[f"pass.{measurement.name}"] = bool(measurement.passed)
+        if measurement.judged:              # several expectations on one metric (a band): all of them must pass
+            row[f"pass.{measurement.name}"] = row.get(f"pass.{measurement.name}", True) and bool(measurement.passed)
     return row
 
 

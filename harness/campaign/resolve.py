@@ -4,6 +4,7 @@ by a hash of itself and of the code, FMU and DBC it runs on."""
 from __future__ import annotations
 
 import copy
+import functools
 import glob
 import hashlib
 import json
@@ -21,7 +22,7 @@ from harness.plan.loader import PlanError, load_plan_data, validation_text
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 #: what a run's outcome depends on besides its plan: the rig's, the DUT's and the contract's sources and data
 CODE_FOLDERS = ("harness", "contact", "buscontract", "fixtures", "fmus")
-CODE_SUFFIXES = (".py", ".c", ".h", ".toml", ".dbc", ".json", ".csv", ".txt")
+CODE_SUFFIXES = (".py", ".c", ".h", ".toml", ".dbc", ".json", ".csv", ".txt", ".parquet")
 
 
 class CampaignError(ValueError):
@@ -57,8 +58,8 @@ class PlanResolver:
         if check:
             _check(data, self.campaign_path, self.plan_path, point)
         # the source is the plan's own path: a relative golden trace is found beside it (the point is the row's)
-        return RunSpec(run_key(data, self.code, self.artifacts), str(self.plan_path), str(self.plan_path), point,
-                       data)
+        artifacts = self.artifacts if "plant" not in str(point) else _artifact_hashes(self.plan_path, data)
+        return RunSpec(run_key(data, self.code, artifacts), str(self.plan_path), str(self.plan_path), point, data)
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,8 @@ def _read(path: Path) -> Campaign:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise CampaignError(f"{path}: no such campaign file") from None
+    except OSError as error:
+        raise CampaignError(f"{path}: cannot read the campaign file ({error.strerror})") from None
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
         raise CampaignError(f"{path}: not a TOML file ({str(error).splitlines()[0]})") from None
     try:
@@ -180,17 +183,21 @@ def code_hash() -> str:
 
 
 def _artifact_hashes(plan_path: Path, data: dict[str, Any]) -> str:
-    """The plant FMU's and the contract DBC's hashes for the plan's robot ('' parts when they cannot be found: the
-    plan's own check then says why)."""
+    """The plant FMU's and the contract DBC's hashes for the plan's robot and FMI version (an axis may set either:
+    the resolved plan's, once per pair)."""
+    try:
+        return _artifacts_of(str(data["plan"]["plant"]), int(data.get("plant", {}).get("fmi", 3)))
+    except Exception as error:   # noqa: BLE001 (what the plan runs on cannot be found: named here)
+        raise CampaignError(f"{plan_path}: cannot find what the plan runs on ({error})") from None
+
+
+@functools.lru_cache(maxsize=None)
+def _artifacts_of(plant: str, fmi: int) -> str:
     from buscontract.contract import dbc_path
     from harness.plant import find_fmu
     from harness.robot import find_robot
 
-    try:
-        robot = find_robot(data["plan"]["plant"])
-        fmi = int(data.get("plant", {}).get("fmi", 3))
-        fmu = hashlib.sha256(find_fmu(robot.fmu, fmi).read_bytes()).hexdigest()
-        dbc = hashlib.sha256(dbc_path(robot.contract).read_bytes()).hexdigest()
-    except Exception as error:   # noqa: BLE001 (the plan's own check names the problem)
-        raise CampaignError(f"{plan_path}: cannot find what the plan runs on ({error})") from None
+    robot = find_robot(plant)
+    fmu = hashlib.sha256(find_fmu(robot.fmu, fmi).read_bytes()).hexdigest()
+    dbc = hashlib.sha256(dbc_path(robot.contract).read_bytes()).hexdigest()
     return f"{fmu}:{dbc}"

@@ -31,6 +31,8 @@ class Bracket:
     def done(self, axis: Axis, tolerance: float) -> bool:
         if self.outcome:
             return True
+        if self.middle(axis) in (self.low, self.high):   # the tolerance is finer than the axis can be cut
+            return True
         if axis.integer:
             return self.high - self.low <= max(1, round(tolerance))
         if axis.scale == "log":
@@ -94,7 +96,8 @@ def _start(bracket: Bracket, expect: str) -> None:
 def _narrow(bracket: Bracket, value: Any, expect: str) -> None:
     passed = _passed(bracket.rows.get(value), expect)
     if passed is None:
-        bracket.outcome = f"no pass/fail of {expect} at {value!r}"
+        reason = (bracket.rows.get(value) or {}).get("reason") or "the run judged no expectation on it"
+        bracket.outcome = f"no pass/fail of {expect} at {value!r}: {reason}"
     elif passed == _passed(bracket.rows[bracket.low], expect):
         bracket.low = value
     else:
