@@ -10,17 +10,12 @@ from typing import Any
 import numpy as np
 
 from harness.campaign.schema import Axis, Campaign, CampaignSection
+from harness.registry import registrar
 
 Point = dict[str, Any]
 Design = Callable[[Sequence[Axis], CampaignSection], list[Point]]
 DESIGNS: dict[str, Design] = {}
-
-
-def register_design(name: str) -> Callable[[Design], Design]:
-    def register(design: Design) -> Design:
-        DESIGNS[name] = design
-        return design
-    return register
+register_design = registrar(DESIGNS)      # the rig's plugin registry (a design is a function, not a class)
 
 
 def points(axes: Sequence[Axis], section: CampaignSection) -> list[Point]:
