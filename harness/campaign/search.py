@@ -125,13 +125,11 @@ def _value(axis: Axis, value: float) -> Any:
 
 def _write(folder, table: list[dict[str, Any]]) -> None:
     import pyarrow as pa
-    import pyarrow.parquet as pq
+
+    from harness.campaign.store import write_atomically
 
     folder.mkdir(parents=True, exist_ok=True)
-    partial = folder / f".{BREAKPOINTS_FILE}.{os.getpid()}.partial"
-    with INTERRUPTS.held():
-        pq.write_table(pa.Table.from_pylist(table), partial)
-        os.replace(partial, folder / BREAKPOINTS_FILE)
+    write_atomically(pa.Table.from_pylist(table), folder / BREAKPOINTS_FILE)
 
 
 def format_table(table: list[dict[str, Any]]) -> str:

@@ -53,9 +53,15 @@ class ResultStore:
             mine = {row["key"] for row in self.rows}
             self.rows = [row for row in self._read() if row["key"] not in mine] + self.rows
             self.keys = {row["key"] for row in self.rows}
-            partial = self.path.with_name(f".{FILE_NAME}.{os.getpid()}.partial")
-            pq.write_table(_table(self.rows), partial)
-            os.replace(partial, self.path)
+            write_atomically(_table(self.rows), self.path)
+
+
+def write_atomically(table: pa.Table, path: Path) -> None:
+    """The table to a partial file beside `path`, then renamed over it: a kill leaves the old file or the new."""
+    partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
+    with INTERRUPTS.held():
+        pq.write_table(table, partial)
+        os.replace(partial, path)
 
 
 def _table(rows: list[dict[str, Any]]) -> pa.Table:
