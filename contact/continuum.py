@@ -22,6 +22,7 @@ from buscontract.dutprocess import run_dut_process
 from buscontract.frames import BRS, ERROR, FD, codec_flags, frame_io
 from buscontract.sync import SyncConvention
 from contact.controller import GoalTracker, ObstacleMap
+from contact.presets import load_preset
 from contact.robots import find_continuum_robot
 from contact.sensing import DetectorBank
 
@@ -31,6 +32,7 @@ CONTRACT = "tendril"                # the contract key (buscontract) this node s
 CONTRACT_VERSIONS = {"tendril": (1, 1), "octarm": (1, 0)}
 CONTRACT_VERSION = CONTRACT_VERSIONS[CONTRACT]
 EVENT_SPACING_NS = 10_000_000       # the contract's minimum interval between contact events
+DEFAULT_PRESET = "tuned-static"
 GUARD_SAMPLES = 12                  # after a bad or missing sensor frame, no event for this many samples
 MODE_IDS = {"idle": 0, "hold": 1, "move_to": 2, "circumnutation": 3, "trajectory": 4, "tap": 5, "safe_stop": 6}
 
@@ -57,7 +59,7 @@ class ContinuumNode:
             raise ValueError(f"ContinuumNode: config.actuation = {config['actuation']!r} is not one of the "
                              f"{self.robot}'s: {', '.join(robot.commands)}")
         self.contract_version = CONTRACT_VERSIONS[self.robot]
-        self.bank = DetectorBank.from_preset(self.robot, preset or "tuned-static", config.get("thresholds"))
+        self.bank = DetectorBank.from_preset(self.robot, preset or DEFAULT_PRESET, config.get("thresholds"))
         self.thresholds = self.bank.thresholds()
         self.actuation = config["actuation"]
         self.drive = robot.actuation(self.bank.preset, config)
@@ -77,13 +79,19 @@ class ContinuumNode:
         self._last_event_ns: int | None = None
         self.events_sent = 0
 
+    @classmethod
+    def offline_path(cls, preset: str | None = None, config: dict[str, Any] | None = None) -> str | None:
+        """The "module:function" the preset names for replaying a recorded run (threshold sweeps), or None."""
+        robot = (config or {}).get("robot", CONTRACT)
+        return load_preset(robot, preset or DEFAULT_PRESET).offline
+
     def _wire(self) -> None:
         codecs = codecs_for(self.robot)
         self.codecs = codecs
         self.sync_convention = SyncConvention.for_robot(self.robot)
         robot = self.continuum
         self.checkers = {codecs[name].frame_id: (name, E2EChecker(codecs[name])) for name in robot.sensor_messages}
-        self._data_widths = {name: len(codecs[name].signal_names) - len(_e2e_signals(checker))
+        self._data_widths = {name: len(codecs[name].signal_names) - len(e2e_signal_indices(checker))
                              for name, checker in self.checkers.values()}
         goals = goal_message_names(self.robot)
         self.goal_names = goals
@@ -278,7 +286,8 @@ def _length_not_available(codec) -> float:
     return layouts[0].physical(layouts[0].not_available) - 0.5 * abs(layouts[0].scale)
 
 
-def _e2e_signals(checker: E2EChecker) -> list[int]:
+def e2e_signal_indices(checker: E2EChecker) -> list[int]:
+    """The positions of a checked message's counter and CRC among its signals."""
     return [i for i in (checker.layout.counter_index, checker.layout.crc_index) if i is not None]
 
 

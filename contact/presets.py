@@ -130,6 +130,7 @@ class Preset:
     settings: Settings
     thresholds: Mapping[str, float]
     control: Any = None                   # the controller's gains ([control]; robots of CONTROL_TYPES)
+    offline: str | None = None            # "module:function" replaying a recorded run (the file's `offline`)
 
     def threshold(self, detector: str) -> float:
         if detector not in self.thresholds:
@@ -201,7 +202,8 @@ def load_preset(robot: str, name: str, path: Path | str | None = None) -> Preset
         raise ValueError(f"unknown robot {robot!r} for presets (known: {', '.join(MODEL_TYPES)})")
     path = Path(path) if path is not None else preset_file(robot)
     data = _read(path)
-    _only_keys(path, "", data, {"model", "settings", "presets"} | ({"control"} if robot in CONTROL_TYPES else set()))
+    _only_keys(path, "", data, {"model", "settings", "presets", "offline"}
+               | ({"control"} if robot in CONTROL_TYPES else set()))
     presets = _table(path, "presets", data.get("presets"))
     if name not in presets:
         raise ValueError(f"{path}: unknown preset {name!r} (available: {', '.join(sorted(presets)) or 'none'})")
@@ -227,7 +229,10 @@ def load_preset(robot: str, name: str, path: Path | str | None = None) -> Preset
         raise ValueError(f"{path}: {where}.description: must be a string")
     thresholds = _thresholds(path, robot, f"{where}.thresholds", entry.get("thresholds", {}))
     control = _control(path, robot, where, data, entry)
-    return Preset(robot, name, description, path, model, settings, thresholds, control)
+    offline = data.get("offline")
+    if offline is not None and (not isinstance(offline, str) or ":" not in offline):
+        raise ValueError(f'{path}: offline: must be "module:function", not {offline!r}')
+    return Preset(robot, name, description, path, model, settings, thresholds, control, offline)
 
 
 def _control(path: Path, robot: str, where: str, data: Mapping[str, Any], entry: Mapping[str, Any]) -> Any:

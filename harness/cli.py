@@ -71,7 +71,15 @@ def _add_campaign(subparsers) -> None:
     campaign.set_defaults(handler=campaign_cli.main, takes_interrupts=True)
 
 
-COMMANDS: tuple[Callable, ...] = (_add_fmus, _add_bus, _add_plans, _add_campaign)
+def _add_sweep(subparsers) -> None:
+    from harness import sweep
+
+    parser = subparsers.add_parser("sweep", help="score a recorded run's detectors at other thresholds (ROC points)")
+    sweep.add_arguments(parser)
+    parser.set_defaults(handler=sweep.main)
+
+
+COMMANDS: tuple[Callable, ...] = (_add_fmus, _add_bus, _add_plans, _add_campaign, _add_sweep)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -371,6 +371,10 @@ class Run:
             write_table(traces, self.artifact_dir / "traces.parquet")
             artifacts = {"can_log": str(self._can_log()),
                          "traces": str(self.artifact_dir / "traces.parquet")}
+            if self.loaded.text:     # the plan as it ran (a campaign's resolved one): what `harness sweep` re-reads
+                plan_file = self.artifact_dir / ("plan.json" if self.loaded.text.lstrip().startswith("{") else "plan.toml")
+                plan_file.write_text(self.loaded.text)
+                artifacts["plan"] = str(plan_file)
         return RunRecord(self.plan.plan.name, error, self.plan.plan.duration, steps_done, traces,
                          self._detections(), dict(self.events.map),
                          self._bus_stats(), {**self._safety(), **self._dut_reports()}, self._dut_info(), timing,

@@ -175,6 +175,10 @@ def execute_run(run: RunSpec, campaign: str, out_dir: str | None) -> dict[str, A
     try:
         loaded = load_plan_data(run.data, run.source, json.dumps(run.data, sort_keys=True))
         result = run_plan(loaded, RunOptions(out_dir=None if out_dir is None else str(Path(out_dir) / run.key)))
+        if out_dir is not None:
+            from harness.outputs.sinks import write_outputs
+
+            write_outputs(result, Path(out_dir) / run.key)
     except Exception as error:   # noqa: BLE001 (a bad point or a failed run is a row with its reason)
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
         return row | {"verdict": "error", "reason": reason, "wall_time": time.perf_counter() - started,
