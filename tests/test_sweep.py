@@ -141,3 +141,69 @@ def test_a_folder_that_is_not_a_run_or_a_run_without_an_offline_path(tmp_path):
     write_outputs(reference, tmp_path)
     done = _cli(tmp_path / reference.plan)
     assert done.returncode == 2 and "names no offline path" in done.stderr, done.stderr
+
+
+HELD_PLAN = """[plan]
+name = "sweep-campaign"
+plant = "tendril"
+duration = 5.0
+seed = 1
+
+[operator]
+goal = "hold"
+theta = [0.0, 0.0]
+
+[[impact]]
+t = 1.5
+duration = 0.02
+peak_force = 0.5
+direction = [1.0, 0.0, 0.0]
+
+[[impact]]
+t = 3.5
+duration = 0.02
+peak_force = 0.7
+direction = [0.0, 1.0, 0.0]
+
+[dut]
+node = "contact.continuum:ContinuumNode"
+preset = "tuned-static"
+"""
+
+
+def _campaign(folder: Path, sweep: str) -> Path:
+    (folder / "plan.toml").write_text(HELD_PLAN)
+    path = folder / "campaign.toml"
+    path.write_text(f"""[campaign]
+name = "swept"
+plans = ["plan.toml"]
+store = "{folder / 'store'}"
+
+[[axis]]
+path = "plan.seed"
+values = [1, 2]
+{sweep}""")
+    return path
+
+
+def test_a_campaign_sweeps_every_run_and_stores_the_points_once(tmp_path, capsys):
+    from harness.cli import main as harness_main
+
+    plain = _campaign(tmp_path, "")
+    assert harness_main(["campaign", str(plain), "--no-progress"]) == 0
+    swept = _campaign(tmp_path, '\n[sweep]\ndetectors = ["dim", "mo"]\nthresholds = "x0.5,2"\n')
+    assert harness_main(["campaign", str(swept), "--no-progress"]) == 0
+    assert "2 ran now" in capsys.readouterr().out         # the stored runs had no sweep: they ran again
+    runs = {row["key"]: row for row in pq.read_table(tmp_path / "store" / "runs.parquet").to_pylist()}
+    points = pq.read_table(tmp_path / "store" / "sweeps.parquet").to_pylist()
+    assert len(points) == 2 * 2 * 3 and all(row["reason"] == "" for row in points)
+    for point in points:
+        run = runs[point["run"]]
+        assert point["seed"] == run["seed"] and point["axis.plan.seed"] == run["axis.plan.seed"]
+        if point["operating"]:
+            assert point["recall"] == run[f"m.{point['detector']}.recall"]
+            assert point["false_alarms"] == run[f"m.{point['detector']}.false_alarms"]
+    assert any(p["false_alarms"] > 0 for p in points if p["detector"] == "dim" and not p["operating"])
+    assert harness_main(["campaign", str(swept), "--no-progress"]) == 0
+    assert "0 ran now" in capsys.readouterr().out
+    assert not list((tmp_path / "store").glob("runs/*"))    # the logs were scratch: nothing kept without --outputs

@@ -15,9 +15,12 @@ from pathlib import Path
 from typing import Any
 
 from harness.campaign.resolve import ResolvedCampaign, RunSpec
+from harness.campaign.schema import SweepSection
 from harness.campaign.store import ResultStore
 from harness.interrupts import INTERRUPTS
 
+SWEEP_FILE = "sweeps.parquet"
+SWEEP_SCRATCH = "harness-sweep-"     # a worker's temporary run folder for a sweep whose outputs are not kept
 #: seconds the client waits for a finished run before it looks at the signals again
 POLL_S = 0.25
 
@@ -51,6 +54,8 @@ class CampaignRunner:
 
     def __init__(self, campaign: ResolvedCampaign, options: EngineOptions, store: ResultStore):
         self.campaign, self.options, self.store = campaign, options, store
+        self.sweep = campaign.model.sweep
+        self.sweeps = ResultStore(store.folder, SWEEP_FILE) if self.sweep is not None else None
         self.outcome = CampaignOutcome(0, 0, 0, 0, False)
         self._client = self._cluster = None
 
@@ -66,8 +71,10 @@ class CampaignRunner:
     def run(self, specs: list[RunSpec]) -> dict[str, dict[str, Any]]:
         retried = {row["key"] for row in self.store.rows if row.get("verdict") == "error"} \
             if self.options.retry_errors else set()
+        swept = {row["sweep_key"] for row in self.sweeps.rows} if self.sweeps is not None else set()
         todo = [spec for spec in dict((spec.key, spec) for spec in specs).values()
-                if spec.key not in self.store.keys or spec.key in retried]
+                if spec.key not in self.store.keys or spec.key in retried
+                or (self.sweep is not None and sweep_key(spec, self.sweep) not in swept)]
         self.outcome.total += len({spec.key for spec in specs})
         self.outcome.stored_before += len({spec.key for spec in specs}) - len(todo)
         if todo:
@@ -81,11 +88,11 @@ class CampaignRunner:
         client = self._connect()
         out_dir = str(self.store.folder / "runs") if self.options.outputs else None
         name = self.campaign.model.campaign.name
-        futures = {client.submit(execute_run, spec, name, out_dir, key=f"run-{spec.key}", pure=False): spec
-                   for spec in todo}
+        futures = {client.submit(execute_run, spec, name, out_dir, self.sweep, key=f"run-{spec.key}", pure=False):
+                   spec for spec in todo}
         try:
             with client.as_current():
-                _collect(futures, self.store, self.outcome, self.options, wait, name)
+                _collect(futures, (self.store, self.sweeps), self.outcome, self.options, wait, name)
         except KeyboardInterrupt:
             self.outcome.interrupted = True
             client.cancel(list(futures))
@@ -124,8 +131,8 @@ def run_campaign(campaign: ResolvedCampaign, options: EngineOptions, store: Resu
     return runner.outcome
 
 
-def _collect(futures: dict, store: ResultStore, outcome: CampaignOutcome, options: EngineOptions, wait,
-             campaign: str) -> None:
+def _collect(futures: dict, stores: tuple[ResultStore, ResultStore | None], outcome: CampaignOutcome,
+             options: EngineOptions, wait, campaign: str) -> None:
     from tqdm import tqdm
 
     pending = set(futures)
@@ -137,8 +144,14 @@ def _collect(futures: dict, store: ResultStore, outcome: CampaignOutcome, option
                 except TimeoutError:                  # nothing finished yet: look at the signals, wait again
                     continue
                 rows = [_row_of(future, futures[future], campaign) for future in done]
+                store, sweeps = stores
                 for row in rows:
+                    swept = row.pop("sweep", [])
                     store.add(row, write=False)
+                    for point in swept if sweeps is not None else ():
+                        sweeps.add(point, write=False)
+                if sweeps is not None:                # the sweeps first: a run stored is a run whose sweep is
+                    sweeps.write()
                 store.write()                         # once per batch: the file grows with the campaign
                 outcome.ran += len(rows)
                 outcome.errors += sum(row["verdict"] == "error" for row in rows)
@@ -162,34 +175,84 @@ def base_row(run: RunSpec, campaign: str) -> dict[str, Any]:
     return row
 
 
-def execute_run(run: RunSpec, campaign: str, out_dir: str | None) -> dict[str, Any]:
+def execute_run(run: RunSpec, campaign: str, out_dir: str | None, sweep: SweepSection | None = None
+                ) -> dict[str, Any]:
     """On a worker: the resolved plan through `run_plan`, as a store row (axis values, verdict, reason, every
-    measurement, its limit's pass/fail where judged, and the timing). A plan or run error is a row, not a raise."""
+    measurement, its limit's pass/fail where judged, and the timing). A plan or run error is a row, not a raise.
+    With a sweep, the row's `sweep` holds the sweep's rows (the run's outputs written to a temporary folder when
+    they are not kept)."""
+    import tempfile
+
+    row = base_row(run, campaign)
+    if sweep is None or out_dir is not None:
+        return _executed(run, row, out_dir, sweep, campaign)
+    with tempfile.TemporaryDirectory(prefix=SWEEP_SCRATCH) as folder:
+        return _executed(run, row, folder, sweep, campaign, keep=False)
+
+
+def _executed(run: RunSpec, row: dict[str, Any], out_dir: str | None, sweep: SweepSection | None,
+              campaign: str, keep: bool = True) -> dict[str, Any]:
     import json
 
     from harness.plan.loader import load_plan_data
     from harness.runner import RunOptions, run_plan
 
-    row = base_row(run, campaign)
     started = time.perf_counter()
     try:
         loaded = load_plan_data(run.data, run.source, json.dumps(run.data, sort_keys=True))
         result = run_plan(loaded, RunOptions(out_dir=None if out_dir is None else str(Path(out_dir) / run.key)))
         if out_dir is not None:
-            from harness.outputs.sinks import write_outputs
-
-            write_outputs(result, Path(out_dir) / run.key)
+            _write(result, Path(out_dir) / run.key, keep)
     except Exception as error:   # noqa: BLE001 (a bad point or a failed run is a row with its reason)
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
-        return row | {"verdict": "error", "reason": reason, "wall_time": time.perf_counter() - started,
-                      "traceback": traceback.format_exc(limit=3)}
+        row |= {"verdict": "error", "reason": reason, "wall_time": time.perf_counter() - started,
+                "traceback": traceback.format_exc(limit=3)}
+        if sweep is not None:
+            row["sweep"] = [_sweep_base(run, sweep, campaign) | {"key": f"{sweep_key(run, sweep)}:error",
+                                                                  "reason": f"the run ended in error: {reason}"}]
+        return row
     row.update({"verdict": result.verdict, "reason": result.reason, "wall_time": time.perf_counter() - started,
                 "realtime_factor": _finite(result.timing.get("realtime_factor"))})
     for measurement in result.measurements:
         row[f"m.{measurement.name}"] = _finite(measurement.value)
         if measurement.judged:              # several expectations on one metric (a band): all of them must pass
             row[f"pass.{measurement.name}"] = row.get(f"pass.{measurement.name}", True) and bool(measurement.passed)
+    if sweep is not None:
+        row["sweep"] = swept_rows(run, Path(out_dir) / run.key / result.plan, sweep, campaign)
     return row
+
+
+def _write(result, folder: Path, keep: bool) -> None:
+    """The run's outputs: every sink when they are kept, only result.json in a sweep's scratch folder."""
+    from harness.outputs.sinks import write_outputs
+    from harness.result import write_result_json
+
+    if keep:
+        write_outputs(result, folder)
+    else:
+        write_result_json(result, folder / result.plan / "result.json")
+
+
+def sweep_key(run: RunSpec, sweep: SweepSection) -> str:
+    return f"{run.key}-{sweep.digest()}"
+
+
+def _sweep_base(run: RunSpec, sweep: SweepSection, campaign: str) -> dict[str, Any]:
+    base = base_row(run, campaign)
+    return {"sweep_key": sweep_key(run, sweep), "run": base.pop("key"), **base}
+
+
+def swept_rows(run: RunSpec, folder: Path, sweep: SweepSection, campaign: str) -> list[dict[str, Any]]:
+    """The sweep's rows for one run's folder: one per detector and threshold, or one with the reason it failed."""
+    from harness.sweep import SweepError, load_run, point_rows, sweep_run
+
+    base = _sweep_base(run, sweep, campaign)
+    try:
+        points = sweep_run(load_run(folder), sweep.detectors, sweep.thresholds)
+    except SweepError as error:
+        return [base | {"key": f"{base['sweep_key']}:error", "reason": str(error)}]
+    return [base | {"key": f"{base['sweep_key']}:{row['detector']}:{row['threshold']!r}", "reason": ""} | row
+            for row in point_rows(points)]
 
 
 def _finite(value) -> float | None:

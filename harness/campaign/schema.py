@@ -2,6 +2,8 @@
 name, base plans (paths or globs, relative to the campaign file), design and store, and its axes."""
 from __future__ import annotations
 
+import hashlib
+import json
 import re
 from typing import Any, Literal, Union
 
@@ -64,10 +66,25 @@ class SearchSection(Strict):
     tolerance: float = Field(gt=0.0, description="the final bracket's width (a fraction on a log axis)")
 
 
+class SweepSection(Strict):
+    """Threshold sweeps without a rerun (harness.sweep): after each run, its CAN log replayed through the DUT's
+    offline path and every threshold's events scored against the run's truth, stored in `sweeps.parquet`."""
+
+    detectors: list[str] | None = Field(None, min_length=1, description="the detectors to sweep (default: every "
+                                                                        "one the run's DUT runs)")
+    thresholds: str = Field("x0.1:10:25", description="a,b,c or LOW:HIGH:COUNT (log-spaced); with x in front, "
+                                                      "factors of each run's own threshold")
+
+    def digest(self) -> str:
+        """What a stored sweep is keyed by besides its run."""
+        return hashlib.sha256(json.dumps(self.model_dump(), sort_keys=True).encode()).hexdigest()[:12]
+
+
 class Campaign(Strict):
     campaign: CampaignSection
     axis: list[Axis] = Field(default_factory=list, description="the plan values varied, one [[axis]] each")
     search: SearchSection | None = Field(None, description="design = search: what to bisect until what flips")
+    sweep: SweepSection | None = Field(None, description="threshold sweeps over every run's recorded log")
 
     @model_validator(mode="after")
     def _distinct_paths(self) -> "Campaign":

@@ -1,7 +1,8 @@
 """The campaign's result store: one parquet file, `runs.parquet` in the store's folder, one row per run keyed by the
 run's hash (harness.campaign.resolve.run_key). It is rewritten whole after each batch of finished runs, to a
 temporary file first and then renamed over the old one, so a kill at any moment leaves the last complete file;
-pandas reads it directly. Writers hold a lock on the folder and merge what another writer stored meanwhile."""
+pandas reads it directly. Writers hold a lock on the file and merge what another writer stored meanwhile. A
+campaign's threshold sweeps are a second store of the same kind beside it, `sweeps.parquet`."""
 from __future__ import annotations
 
 import fcntl
@@ -18,9 +19,9 @@ FILE_NAME = "runs.parquet"
 
 
 class ResultStore:
-    def __init__(self, folder: str | Path):
+    def __init__(self, folder: str | Path, file_name: str = FILE_NAME):
         self.folder = Path(folder)
-        self.path = self.folder / FILE_NAME
+        self.path = self.folder / file_name
         if self.folder.exists() and not self.folder.is_dir():
             raise ValueError(f"{self.folder}: the result store must be a folder")
         self.rows: list[dict[str, Any]] = self._read()
@@ -48,7 +49,7 @@ class ResultStore:
 
     def write(self) -> None:
         self.folder.mkdir(parents=True, exist_ok=True)
-        with open(self.folder / ".lock", "w") as lock, INTERRUPTS.held():
+        with open(self.folder / f".{self.path.stem}.lock", "w") as lock, INTERRUPTS.held():
             fcntl.flock(lock, fcntl.LOCK_EX)        # another campaign on this store: merge, never overwrite
             mine = {row["key"] for row in self.rows}
             self.rows = [row for row in self._read() if row["key"] not in mine] + self.rows
