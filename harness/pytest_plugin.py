@@ -1,7 +1,8 @@
 """The rig's pytest plugin (entry point `pytest11`): `pytest test_plans/` collects every plan as an item (its tags
 as markers; `slow` plans, and any plan over 30 s simulated, are skipped unless `--run-slow`), fails with the unmet
-expectations, and reports a run that ended in error as a pytest error. Fixtures `plant`, `can_bus` and `dut` serve
-tests written in Python."""
+expectations, and reports a run that ended in error as a pytest error. A campaign file there (a [campaign] table)
+is an item too: its runs on a local Dask cluster into a store of the test's, failing with its unmet judged
+measurements. Fixtures `plant`, `can_bus` and `dut` serve tests written in Python."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -16,17 +17,39 @@ def pytest_addoption(parser) -> None:
     group.addoption("--run-slow", action="store_true", default=False, help="also run plans tagged slow")
     group.addoption("--plan-out", default=None, metavar="DIR",
                     help="write each plan's outputs (result.json, CAN log, report) under DIR")
+    group.addoption("--campaign-workers", type=int, default=2, metavar="N",
+                    help="Dask worker processes for a campaign file's runs (default 2)")
 
 
 def pytest_configure(config) -> None:
     config.addinivalue_line("markers", "slow: long-running plans and tests, run with --run-slow")
     config.addinivalue_line("markers", "plan: a test plan collected from test_plans/")
+    config.addinivalue_line("markers", "campaign: a campaign file collected from test_plans/")
 
 
 def pytest_collect_file(file_path: Path, parent):
     if file_path.suffix == ".toml" and "test_plans" in file_path.parts:
+        if _is_campaign(file_path):
+            return CampaignFile.from_parent(parent, path=file_path)
         return PlanFile.from_parent(parent, path=file_path)
     return None
+
+
+def _is_campaign(path: Path) -> bool:
+    import tomllib
+
+    try:
+        return "campaign" in tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False          # the plan loader names what is wrong with it
+
+
+def _mark(item, tags) -> None:
+    for tag in tags:
+        marker = tag.replace("-", "_")
+        if marker not in _registered(item.config):
+            item.config.addinivalue_line("markers", f"{marker}: test-plan tag")
+        item.add_marker(marker)
 
 
 class PlanError(Exception):
@@ -43,11 +66,7 @@ class PlanFile(pytest.File):
             raise PlanError(str(error)) from None
         item = PlanItem.from_parent(self, name=loaded.plan.plan.name, loaded=loaded)
         item.add_marker("plan")
-        for tag in loaded.plan.plan.tags:
-            marker = tag.replace("-", "_")
-            if marker not in _registered(self.config):
-                self.config.addinivalue_line("markers", f"{marker}: test-plan tag")
-            item.add_marker(marker)
+        _mark(item, loaded.plan.plan.tags)
         if loaded.plan.plan.duration > SLOW_AFTER_S and "slow" not in loaded.plan.plan.tags:
             item.add_marker("slow")
         yield item
@@ -99,6 +118,61 @@ class PlanItem(pytest.Item):
 
     def reportinfo(self):
         return self.path, None, f"plan {self.name}"
+
+
+class CampaignFile(pytest.File):
+    def collect(self):
+        from harness.campaign.resolve import CampaignError, load_campaign
+
+        try:
+            campaign = load_campaign(self.path)
+        except CampaignError as error:
+            raise PlanError(str(error)) from None
+        item = CampaignItem.from_parent(self, name=campaign.model.campaign.name, campaign=campaign)
+        item.add_marker("campaign")
+        _mark(item, campaign.model.campaign.tags)
+        yield item
+
+
+class CampaignItem(pytest.Item):
+    def __init__(self, *, campaign, **kwargs):
+        super().__init__(**kwargs)
+        self.campaign = campaign
+        self.outcome = None
+        self.judged: list = []
+
+    def setup(self) -> None:
+        from harness.campaign.engine import SWEEP_FILE, EngineOptions, run_campaign
+        from harness.campaign.report import write_campaign_outputs
+        from harness.campaign.store import ResultStore
+
+        if "slow" in self.keywords and not self.config.getoption("--run-slow"):
+            pytest.skip("slow campaign: run with --run-slow")
+        out = self.config.getoption("--plan-out")
+        name = self.campaign.model.campaign.name
+        folder = Path(out) / "campaigns" / name if out else self.config._tmp_path_factory.mktemp(name)  # noqa: SLF001
+        store = ResultStore(folder)
+        options = EngineOptions(workers=self.config.getoption("--campaign-workers"), progress=False)
+        self.outcome = run_campaign(self.campaign, options, store)
+        if self.outcome.interrupted:
+            raise RunEndedInError(f"{self.campaign.path}: the campaign was interrupted")
+        sweeps = ResultStore(folder, SWEEP_FILE) if self.campaign.model.sweep is not None else None
+        _, self.judged = write_campaign_outputs(self.campaign.model, store, self.outcome.keys,
+                                                self.outcome.breakpoints, sweeps)
+        self.report = folder / "report.html"
+
+    def runtest(self) -> None:
+        unmet = [m.describe() for m in self.judged if m.judged and not m.passed]
+        if unmet:
+            raise ExpectationsNotMet("; ".join(unmet))
+
+    def repr_failure(self, excinfo, style=None):
+        if isinstance(excinfo.value, (ExpectationsNotMet, RunEndedInError)):
+            return f"{self.campaign.path}: {excinfo.value}\nreport: {getattr(self, 'report', '')}"
+        return super().repr_failure(excinfo, style)
+
+    def reportinfo(self):
+        return self.path, None, f"campaign {self.name}"
 
 
 @pytest.fixture

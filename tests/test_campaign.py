@@ -156,7 +156,10 @@ def test_a_run_that_ends_in_error_is_a_row_with_its_reason(tmp_path, capsys, bui
 path = "plan.window"
 values = [0.1, -1.0, 0.2]
 """)
-    assert harness_main(["campaign", str(path), "--no-progress"]) == 0
+    assert harness_main(["campaign", str(path), "--no-progress"]) == 1      # the campaign judges its run errors
+    assert "unmet: campaign.run_errors = 1 (required == 0)" in capsys.readouterr().out
+    junit = (tmp_path / "store" / "junit.xml").read_text()
+    assert 'failures="1"' in junit and "campaign.run_errors" in junit
     import pandas as pd
 
     frame = pd.read_parquet(tmp_path / "store" / "runs.parquet").set_index("axis.plan.window")
@@ -342,7 +345,7 @@ def test_stored_errors_run_again_when_asked(tmp_path, capsys, built_fmus):
     campaign = load_campaign(path)
     store = ResultStore(tmp_path / "store")
     store.add({"key": campaign.runs[0].key, "verdict": "error", "reason": "the run did not come back"})
-    assert harness_main(["campaign", str(path), "--no-progress"]) == 0
+    assert harness_main(["campaign", str(path), "--no-progress"]) == 1     # the stored error is judged
     assert "1 stored before, 1 ran now" in capsys.readouterr().out
     assert harness_main(["campaign", str(path), "--no-progress", "--retry-errors"]) == 0
     assert "1 ran now" in capsys.readouterr().out

@@ -1,6 +1,8 @@
 """`harness campaign CAMPAIGN.toml` (run it into its store; runs already stored are skipped) and `harness campaign
-schema` (the campaign file's JSON Schema). Exit 0 when every run is stored, 2 for a bad campaign file, 3 when a
-signal stopped it (the finished runs stay stored)."""
+schema` (the campaign file's JSON Schema). Every call ends with the report and the JUnit summary in the store's
+folder. Exit 0 when every run is stored and every judged measurement met (no run ended in error, the breakpoints
+within their [[expect]] limits), 1 when one is unmet, 2 for a bad campaign file, 3 when a signal stopped it (the
+finished runs stay stored)."""
 from __future__ import annotations
 
 import argparse
@@ -62,4 +64,25 @@ def main(args: argparse.Namespace) -> int:
         print(f"harness campaign: interrupted; {outcome.total - outcome.stored_before - outcome.ran} runs left: run "
               "it again to finish", file=sys.stderr)
         return 3
-    return 0
+    return _judged(campaign, store, outcome)
+
+
+def _judged(campaign, store, outcome) -> int:
+    """The report and the JUnit summary from the store; exit 1 when a judged measurement is unmet."""
+    from harness.campaign.engine import SWEEP_FILE
+    from harness.campaign.report import write_campaign_outputs
+    from harness.campaign.store import ResultStore
+
+    sweeps = ResultStore(store.folder, SWEEP_FILE) if campaign.model.sweep is not None else None
+    try:
+        verdict, measurements = write_campaign_outputs(campaign.model, store, outcome.keys, outcome.breakpoints,
+                                                       sweeps)
+    except OSError as error:
+        print(f"harness campaign: {store.folder}: cannot write the report ({error})", file=sys.stderr)
+        return 2
+    for measurement in measurements:
+        if measurement.judged and not measurement.passed:
+            print(f"  unmet: {measurement.describe()}")
+    print(f"{verdict.upper()}  campaign {campaign.model.campaign.name}: report {store.folder / 'report.html'}, "
+          f"JUnit {store.folder / 'junit.xml'}")
+    return 0 if verdict == "pass" else 1

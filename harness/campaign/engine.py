@@ -10,7 +10,8 @@ import math
 import sys
 import time
 import traceback
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +47,7 @@ class CampaignOutcome:
     errors: int
     interrupted: bool
     breakpoints: list[dict[str, Any]] | None = None     # a search's table
+    keys: set[str] = field(default_factory=set)         # every run this call asked for (stored or run now)
 
 
 class CampaignRunner:
@@ -75,6 +77,7 @@ class CampaignRunner:
         todo = [spec for spec in dict((spec.key, spec) for spec in specs).values()
                 if spec.key not in self.store.keys or spec.key in retried
                 or (self.sweep is not None and sweep_key(spec, self.sweep) not in swept)]
+        self.outcome.keys.update(spec.key for spec in specs)
         self.outcome.total += len({spec.key for spec in specs})
         self.outcome.stored_before += len({spec.key for spec in specs}) - len(todo)
         if todo:
@@ -106,6 +109,8 @@ class CampaignRunner:
             # a worker dying under a run: the scheduler retries it once elsewhere, then the run's future fails
             dask.config.set({"distributed.scheduler.allowed-failures": 1})
             if self.options.scheduler is None:
+                # the scheduler's HTTP endpoint moves to a free port when another cluster holds 8787: nothing to say
+                warnings.filterwarnings("ignore", message="Port 8787 is already in use", category=UserWarning)
                 self._cluster = LocalCluster(n_workers=self.options.workers, threads_per_worker=1, processes=True,
                                              dashboard_address=None, silence_logs=logging.ERROR)
             try:
@@ -183,6 +188,8 @@ def execute_run(run: RunSpec, campaign: str, out_dir: str | None, sweep: SweepSe
     they are not kept)."""
     import tempfile
 
+    # a run's warnings (a safe state engaged, a frame refused) are its measurements' business, not the console's
+    logging.getLogger("harness").setLevel(logging.ERROR)
     row = base_row(run, campaign)
     if sweep is None or out_dir is not None:
         return _executed(run, row, out_dir, sweep, campaign)
@@ -217,6 +224,9 @@ def _executed(run: RunSpec, row: dict[str, Any], out_dir: str | None, sweep: Swe
         row[f"m.{measurement.name}"] = _finite(measurement.value)
         if measurement.judged:              # several expectations on one metric (a band): all of them must pass
             row[f"pass.{measurement.name}"] = row.get(f"pass.{measurement.name}", True) and bool(measurement.passed)
+            margin = _finite(measurement.margin)
+            if margin is not None:          # a band's margin is its tighter side's
+                row[f"margin.{measurement.name}"] = min(margin, row.get(f"margin.{measurement.name}", math.inf))
     if sweep is not None:
         row["sweep"] = swept_rows(run, Path(out_dir) / run.key / result.plan, sweep, campaign)
     return row

@@ -16,7 +16,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from harness.campaign.designs import first_round, points
-from harness.campaign.schema import Campaign, split_path
+from harness.campaign.schema import EVERY, Campaign, Named, split_path
 from harness.plan.loader import PlanError, load_plan_data, validation_text
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
@@ -49,12 +49,14 @@ class PlanResolver:
     base: dict[str, Any]
     code: str
     artifacts: str
+    linked: dict[str, list[str]]    # an axis's path -> the paths that take its value too
 
     def spec(self, point: dict[str, Any], check: bool = False) -> RunSpec:
         """The run of this point; `check` loads the resolved plan now, so that a bad point is a campaign error."""
         data = copy.deepcopy(self.base)
         for axis_path, value in point.items():
-            _set(data, axis_path, value, f"{self.campaign_path}: axis {axis_path}: in {self.plan_path}")
+            for path in (axis_path, *self.linked.get(axis_path, ())):
+                _set(data, path, value, f"{self.campaign_path}: axis {path}: in {self.plan_path}")
         if check:
             _check(data, self.campaign_path, self.plan_path, point)
         # the source is the plan's own path: a relative golden trace is found beside it (the point is the row's)
@@ -77,8 +79,10 @@ def load_campaign(path: str | Path) -> ResolvedCampaign:
     plan_paths = _plan_paths(path, model)
     design = _points(path, model)
     code = code_hash()
-    plans = [PlanResolver(path, plan_path, base, code, _artifact_hashes(plan_path, base))
-             for plan_path, base in ((plan_path, _plan_data(plan_path)) for plan_path in plan_paths)]
+    linked = {axis.path: list(axis.also) for axis in model.axis if axis.also}
+    plans = [PlanResolver(path, plan_path, base, code, _artifact_hashes(plan_path, base), linked)
+             for plan_path, base in ((plan_path, with_base(_plan_data(plan_path), model.base))
+                                     for plan_path in plan_paths)]
     # the design's ends are checked now: a path or value the plan cannot take is named before anything runs
     runs = [plan.spec(point, check=index in (0, len(design) - 1)) for plan in plans
             for index, point in enumerate(design)]
@@ -130,29 +134,63 @@ def _plan_data(plan_path: Path) -> dict[str, Any]:
 
 def _set(data: dict[str, Any], axis_path: str, value: Any, where: str) -> None:
     """Set the value at the path: missing tables on the way are made (plant.params of a plan without one), list
-    elements must exist."""
-    parts = split_path(axis_path)
-    node: Any = data
-    for part, following in zip(parts, parts[1:]):
-        if isinstance(part, int):
-            if not isinstance(node, list) or part >= len(node):
-                raise CampaignError(f"{where}: the plan has no element [{part}] there")
-            node = node[part]
-            continue
-        if not isinstance(node, dict):
-            raise CampaignError(f"{where}: {part!r} is not a table in the plan")
-        if part not in node:
-            if isinstance(following, int):
-                raise CampaignError(f"{where}: the plan has no list {part!r}")
-            node[part] = {}
-        node = node[part]
-    last = parts[-1]
-    if isinstance(last, int):
-        if not isinstance(node, list) or last >= len(node):
-            raise CampaignError(f"{where}: the plan has no element [{last}] there")
+    elements must exist (by index, or by their `name`); `[*]` is every element of the list that has the rest of
+    the path's first key (`fault[*].step`: every fault with a step), at least one."""
+    _set_parts(data, split_path(axis_path), value, where)
+
+
+def _set_parts(node: Any, parts: list, value: Any, where: str) -> None:
+    part, rest = parts[0], parts[1:]
+    if part == EVERY:
+        if not isinstance(node, list):
+            raise CampaignError(f"{where}: the plan has no list there for [*]")
+        having = [item for item in node if isinstance(item, dict) and rest and rest[0] in item]
+        if not having:
+            raise CampaignError(f"{where}: no element of the list has {rest[0]!r}" if rest else
+                                f"{where}: [*] must be followed by a key")
+        for item in having:
+            _set_parts(item, rest, value, where)
+        return
+    if isinstance(part, (int, Named)):
+        part = _element(node, part, where)
     elif not isinstance(node, dict):
-        raise CampaignError(f"{where}: the value's parent is not a table in the plan")
-    node[last] = value
+        raise CampaignError(f"{where}: {part!r} is not a table in the plan" if rest else
+                            f"{where}: the value's parent is not a table in the plan")
+    if not rest:
+        node[part] = value
+        return
+    if isinstance(node, dict) and part not in node:
+        if isinstance(rest[0], (int, Named)):
+            raise CampaignError(f"{where}: the plan has no list {part!r}")
+        node[part] = {}
+    _set_parts(node[part], rest, value, where)
+
+
+def _element(node: Any, selector: int | Named, where: str) -> int:
+    """The index of a list's element, by its index or its name."""
+    if not isinstance(node, list):
+        raise CampaignError(f"{where}: the plan has no list there for [{selector}]")
+    if isinstance(selector, Named):
+        named = [i for i, item in enumerate(node) if isinstance(item, dict) and item.get("name") == selector]
+        if len(named) != 1:
+            raise CampaignError(f"{where}: the plan has {len(named) or 'no'} element named {str(selector)!r} there")
+        return named[0]
+    if selector >= len(node):
+        raise CampaignError(f"{where}: the plan has no element [{selector}] there")
+    return selector
+
+
+def with_base(plan: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
+    """The campaign's [base] added to a plan: lists appended, tables merged key by key, other values set."""
+    out = copy.deepcopy(plan)
+    for key, value in base.items():
+        if isinstance(value, list) and isinstance(out.get(key, []), list):
+            out[key] = [*out.get(key, []), *copy.deepcopy(value)]
+        elif isinstance(value, dict) and isinstance(out.get(key, {}), dict):
+            out[key] = with_base(out.get(key, {}), value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
 
 
 def _check(data: dict[str, Any], path: Path, plan_path: Path, point: dict[str, Any]) -> None:

@@ -11,7 +11,7 @@ from typing import Any
 
 from harness.campaign.designs import other_points
 from harness.campaign.resolve import PlanResolver, ResolvedCampaign
-from harness.campaign.schema import Axis
+from harness.campaign.schema import Axis, SearchSection
 from harness.interrupts import INTERRUPTS
 
 BREAKPOINTS_FILE = "breakpoints.parquet"
@@ -23,6 +23,7 @@ class Bracket:
 
     plan: PlanResolver
     point: dict[str, Any]
+    expect: str                    # what this search follows: an expectation's metric, or a detector
     low: Any
     high: Any
     rows: dict[Any, dict[str, Any]] = field(default_factory=dict)
@@ -52,11 +53,11 @@ def run_search(campaign: ResolvedCampaign, runner) -> list[dict[str, Any]]:
     written to `breakpoints.parquet` beside the store)."""
     model = campaign.model
     axis, search = model.searched_axis(), model.search
-    brackets = [Bracket(plan, point, _value(axis, axis.low), _value(axis, axis.high))
-                for plan in campaign.plans for point in other_points(model)]
+    brackets = [Bracket(plan, point, metric, _value(axis, axis.low), _value(axis, axis.high))
+                for plan in campaign.plans for point in other_points(model) for metric in search.targets()]
     _probe(runner, brackets, axis, [(b, b.low) for b in brackets] + [(b, b.high) for b in brackets])
     for bracket in brackets:
-        _start(bracket, search.expect)
+        _start(bracket, search)
     while not INTERRUPTS.received:
         active = [b for b in brackets if not b.done(axis, search.tolerance)]
         if not active:
@@ -64,13 +65,14 @@ def run_search(campaign: ResolvedCampaign, runner) -> list[dict[str, Any]]:
         probes = [(b, b.middle(axis)) for b in active]
         _probe(runner, active, axis, probes)
         for bracket, value in probes:
-            _narrow(bracket, value, search.expect)
-    table = [_table_row(b, axis, search.expect) for b in brackets]
+            _narrow(bracket, value, search)
+    table = [_table_row(b, axis, search) for b in brackets]
     _write(runner.store.folder, table)
     return table
 
 
 def _probe(runner, brackets: list[Bracket], axis: Axis, probes: list[tuple[Bracket, Any]]) -> None:
+    """Run the probes (searches of several metrics at one value share the run)."""
     specs = [(bracket, value, bracket.plan.spec({**bracket.point, axis.path: value})) for bracket, value in probes]
     rows = runner.run([spec for _, _, spec in specs])
     for bracket, value, spec in specs:
@@ -78,33 +80,31 @@ def _probe(runner, brackets: list[Bracket], axis: Axis, probes: list[tuple[Brack
             bracket.rows[value] = rows[spec.key]
 
 
-def _passed(row: dict[str, Any] | None, expect: str) -> bool | None:
-    return None if row is None else row.get(f"pass.{expect}")
-
-
-def _start(bracket: Bracket, expect: str) -> None:
-    low, high = (_passed(bracket.rows.get(end), expect) for end in (bracket.low, bracket.high))
+def _start(bracket: Bracket, search: SearchSection) -> None:
+    expect = bracket.expect
+    low, high = (search.passed(bracket.rows.get(end), expect) for end in (bracket.low, bracket.high))
     if low is None or high is None:
         end = bracket.low if low is None else bracket.high
         row = bracket.rows.get(end) or {}
-        bracket.outcome = (f"no pass/fail of {expect} at {end!r}: "
-                           f"{row.get('reason') or 'the plans judge no expectation on it'}")
+        bracket.outcome = (f"no pass/fail of {expect or 'the criteria'} at {end!r}: "
+                           f"{row.get('reason') or 'no expectation on it, or no value'}")
     elif low == high:
         bracket.outcome = f"no flip in the range ({'passes' if low else 'fails'} at both ends)"
 
 
-def _narrow(bracket: Bracket, value: Any, expect: str) -> None:
-    passed = _passed(bracket.rows.get(value), expect)
+def _narrow(bracket: Bracket, value: Any, search: SearchSection) -> None:
+    passed = search.passed(bracket.rows.get(value), bracket.expect)
     if passed is None:
-        reason = (bracket.rows.get(value) or {}).get("reason") or "the run judged no expectation on it"
-        bracket.outcome = f"no pass/fail of {expect} at {value!r}: {reason}"
-    elif passed == _passed(bracket.rows[bracket.low], expect):
+        reason = (bracket.rows.get(value) or {}).get("reason") or "no expectation on it, or no value"
+        bracket.outcome = f"no pass/fail of {bracket.expect} at {value!r}: {reason}"
+    elif passed == search.passed(bracket.rows[bracket.low], bracket.expect):
         bracket.low = value
     else:
         bracket.high = value
 
 
-def _table_row(bracket: Bracket, axis: Axis, expect: str) -> dict[str, Any]:
+def _table_row(bracket: Bracket, axis: Axis, search: SearchSection) -> dict[str, Any]:
+    expect = bracket.expect
     row: dict[str, Any] = {"plan_path": str(bracket.plan.plan_path)}
     row.update({f"axis.{path}": value for path, value in bracket.point.items()})
     flipped = not bracket.outcome
@@ -113,8 +113,9 @@ def _table_row(bracket: Bracket, axis: Axis, expect: str) -> dict[str, Any]:
                   0.5 * (bracket.low + bracket.high)) if flipped else None
     row.update({"searched": axis.path, "expect": expect, "outcome": bracket.outcome or "flipped",
                 "breakpoint": breakpoint, "low": bracket.low, "high": bracket.high,
-                "low_passes": _passed(low, expect), "high_passes": _passed(high, expect),
-                "low_metric": low.get(f"m.{expect}"), "high_metric": high.get(f"m.{expect}"),
+                "low_passes": search.passed(low, expect), "high_passes": search.passed(high, expect),
+                "metric": search.metric(expect), "low_metric": low.get(f"m.{search.metric(expect)}"),
+                "high_metric": high.get(f"m.{search.metric(expect)}"), "criterion": search.describe(expect),
                 "probes": len(bracket.rows)})
     return row
 
@@ -137,12 +138,12 @@ def format_table(table: list[dict[str, Any]]) -> str:
     if not table:
         return "no searches"
     others = sorted({key for row in table for key in row if key.startswith("axis.")})
-    header = ["plan", *[key.removeprefix("axis.") for key in others], "breakpoint", "low (metric)", "high (metric)",
-              "probes", "outcome"]
+    header = ["plan", *[key.removeprefix("axis.") for key in others], "search", "breakpoint", "low (metric)",
+              "high (metric)", "probes", "outcome"]
     lines = [header]
     for row in table:
         lines.append([os.path.basename(row["plan_path"]), *[_text(row.get(key)) for key in others],
-                      _text(row["breakpoint"]), f"{_text(row['low'])} ({_text(row['low_metric'])})",
+                      row["expect"], _text(row["breakpoint"]), f"{_text(row['low'])} ({_text(row['low_metric'])})",
                       f"{_text(row['high'])} ({_text(row['high_metric'])})", str(row["probes"]), row["outcome"]])
     widths = [max(len(line[k]) for line in lines) for k in range(len(header))]
     return "\n".join("  ".join(cell.ljust(width) for cell, width in zip(line, widths)).rstrip() for line in lines)

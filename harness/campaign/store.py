@@ -65,6 +65,14 @@ def write_atomically(table: pa.Table, path: Path) -> None:
         os.replace(partial, path)
 
 
+def write_text_atomically(text: str, path: Path) -> None:
+    """A text file (the campaign's report) written as the store is: a partial file renamed into place."""
+    partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
+    with INTERRUPTS.held():
+        partial.write_text(text, encoding="utf-8")
+        os.replace(partial, path)
+
+
 def _table(rows: list[dict[str, Any]]) -> pa.Table:
     """The rows as one table: every column any row has; a column whose values are of more than one kind (a
     number in one row, a string in another: a refused point's) is stored as text."""

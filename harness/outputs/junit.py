@@ -1,5 +1,6 @@
 """JUnit XML of one or more results: one test suite per plan, one test case per judged measurement (and one for
-the run itself, so an error is an <error>, not a silent pass)."""
+the run itself, so an error is an <error>, not a silent pass); and a summary suite of judged measurements alone
+(a campaign's)."""
 from __future__ import annotations
 
 import socket
@@ -7,6 +8,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Iterable
 
+from harness.measurements import Measurement
 from harness.result import Result
 
 
@@ -47,7 +49,30 @@ def junit_tree(results: Iterable[Result]) -> ET.ElementTree:
 
 
 def write_junit(results: Iterable[Result], path: Path) -> None:
+    write_tree(junit_tree(results), path)
+
+
+def summary_tree(name: str, measurements: Iterable[Measurement], properties: dict[str, str],
+                 time: float = 0.0) -> ET.ElementTree:
+    """One suite of judged measurements (a campaign's summary): a test case each, a failure where one is unmet."""
+    judged = [m for m in measurements if m.judged]
+    failures = sum(1 for m in judged if not m.passed)
+    root = ET.Element("testsuites", {"tests": str(len(judged)), "failures": str(failures), "errors": "0"})
+    suite = ET.SubElement(root, "testsuite", {
+        "name": name, "tests": str(len(judged)), "failures": str(failures), "errors": "0", "skipped": "0",
+        "time": f"{time:.6f}", "hostname": socket.gethostname() or "localhost"})
+    listed = ET.SubElement(suite, "properties")
+    for key, value in properties.items():
+        ET.SubElement(listed, "property", {"name": key, "value": value})
+    for measurement in judged:
+        case = _case(suite, name, measurement.name + (f" [{measurement.id}]" if measurement.id else ""), 0.0)
+        if not measurement.passed:
+            text = measurement.describe()
+            ET.SubElement(case, "failure", {"message": text, "type": "ExpectationFailed"}).text = text
+    return ET.ElementTree(root)
+
+
+def write_tree(tree: ET.ElementTree, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tree = junit_tree(results)
     ET.indent(tree)
     tree.write(path, encoding="utf-8", xml_declaration=True)

@@ -31,7 +31,7 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; }
 """
 
 
-def _svg(figure) -> str:
+def svg_figure(figure) -> str:
     buffer = io.StringIO()
     # no date, and element ids from the content rather than random: the same run gives the same report.html
     with matplotlib.rc_context({"svg.hashsalt": "harness-report"}):
@@ -63,7 +63,7 @@ def _force_plot(traces, windows, detections) -> str:
     axis.set_ylabel("N")
     axis.legend(loc="upper right", fontsize=8)
     axis.set_title("Ground truth: contact force and detections")
-    return _svg(figure)
+    return svg_figure(figure)
 
 
 def _detector_plot(detector: str, column: str | None, traces, baseline, windows, true_positives,
@@ -83,7 +83,7 @@ def _detector_plot(detector: str, column: str | None, traces, baseline, windows,
     axis.set_xlabel("t [s]")
     axis.set_title(f"{detector}")
     axis.legend(loc="upper right", fontsize=8)
-    return _svg(figure)
+    return svg_figure(figure)
 
 
 def _golden_plots(traces, golden_old, golden_spec) -> list[str]:
@@ -101,43 +101,43 @@ def _golden_plots(traces, golden_old, golden_spec) -> list[str]:
         axis.set_title(signal)
         axis.set_xlabel("t [s]")
         axis.legend(loc="upper right", fontsize=8)
-        plots.append(_svg(figure))
+        plots.append(svg_figure(figure))
     return plots
 
 
-def _fmt(value: Any) -> str:
+def format_value(value: Any) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "—"
     if isinstance(value, float):
         return f"{value:.6g}"
     if isinstance(value, dict):  # e.g. timing.path: a table inside the cell
-        return _dict_table(value)
+        return dict_table(value)
     return html.escape(str(value))
 
 
-def _measurement_table(measurements: list[dict]) -> str:
+def measurement_table(measurements: list[dict]) -> str:
     rows = ["<tr><th>measurement</th><th>value</th><th>unit</th><th>limit</th><th>margin</th><th>result</th>"
             "<th>requirement</th></tr>"]
     for m in measurements:
         if m["op"] is None:
             continue
         verdict = "pass" if m["passed"] else "fail"
-        rows.append(f"<tr><td>{html.escape(m['name'])}</td><td class=num>{_fmt(m['value'])}</td>"
-                    f"<td>{html.escape(m['unit'])}</td><td>{html.escape(m['op'])} {_fmt(m['limit'])}</td>"
-                    f"<td class=num>{_fmt(m.get('margin'))}</td><td class={verdict}>{verdict}</td>"
-                    f"<td>{_fmt(m.get('id'))}</td></tr>")
+        rows.append(f"<tr><td>{html.escape(m['name'])}</td><td class=num>{format_value(m['value'])}</td>"
+                    f"<td>{html.escape(m['unit'])}</td><td>{html.escape(m['op'])} {format_value(m['limit'])}</td>"
+                    f"<td class=num>{format_value(m.get('margin'))}</td><td class={verdict}>{verdict}</td>"
+                    f"<td>{format_value(m.get('id'))}</td></tr>")
     reported = [m for m in measurements if m["op"] is None]
     table = "<table>" + "".join(rows) + "</table>"
     if reported:
         table += "<h3>Reported (not judged)</h3><table><tr><th>metric</th><th>value</th><th>unit</th></tr>"
-        table += "".join(f"<tr><td>{html.escape(m['name'])}</td><td class=num>{_fmt(m['value'])}</td>"
+        table += "".join(f"<tr><td>{html.escape(m['name'])}</td><td class=num>{format_value(m['value'])}</td>"
                          f"<td>{html.escape(m['unit'])}</td></tr>" for m in reported)
         table += "</table>"
     return table
 
 
-def _dict_table(values: dict[str, Any]) -> str:
-    return "<table>" + "".join(f"<tr><th>{html.escape(str(k))}</th><td>{_fmt(v)}</td></tr>"
+def dict_table(values: dict[str, Any]) -> str:
+    return "<table>" + "".join(f"<tr><th>{html.escape(str(k))}</th><td>{format_value(v)}</td></tr>"
                                for k, v in values.items()) + "</table>"
 
 
@@ -150,10 +150,10 @@ def render_report(result: dict[str, Any], traces: dict[str, np.ndarray] | None,
              f"<h1>{html.escape(result['plan'])} — <span class={verdict}>{verdict.upper()}</span></h1>"]
     if result.get("reason"):
         parts.append(f"<p>{html.escape(result['reason'])}</p>")
-    parts.append(_dict_table({"plan file": result.get("plan_path"), "plan sha256": result["plan_sha256"],
+    parts.append(dict_table({"plan file": result.get("plan_path"), "plan sha256": result["plan_sha256"],
                               "seed": result["seed"], "git": result["provenance"].get("git"),
                               "DUT": (result.get("dut") or {}).get("node")}))
-    parts.append("<h2>Measurements</h2>" + _measurement_table(result["measurements"]))
+    parts.append("<h2>Measurements</h2>" + measurement_table(result["measurements"]))
     events = [e for e in result["events"] if e["t_detected"] is not None]
     detections: dict[str, list[float]] = {}
     for event in events:
@@ -173,14 +173,14 @@ def render_report(result: dict[str, Any], traces: dict[str, np.ndarray] | None,
                 parts.append(f"<h2>Detector {html.escape(detector)}</h2><div class=figure>{plot}</div>")
     bus = {m["name"]: m["value"] for m in result["measurements"] if m["name"].startswith(("bus.", "safety."))}
     if bus:
-        parts.append("<h2>Bus</h2>" + _dict_table(bus))
+        parts.append("<h2>Bus</h2>" + dict_table(bus))
     if result.get("golden"):
-        parts.append("<h2>Golden trace</h2>" + _dict_table(result["golden"]))
+        parts.append("<h2>Golden trace</h2>" + dict_table(result["golden"]))
         parts.extend(f"<div class=figure>{svg}</div>" for svg in _golden_plots(traces or {}, golden_old, golden_spec))
-    parts.append("<h2>Timing (wall clock, reported only)</h2>" + _dict_table(result["timing"]))
-    parts.append("<h2>Provenance</h2>" + _dict_table({k: v for k, v in result["provenance"].items()
+    parts.append("<h2>Timing (wall clock, reported only)</h2>" + dict_table(result["timing"]))
+    parts.append("<h2>Provenance</h2>" + dict_table({k: v for k, v in result["provenance"].items()
                                                      if k != "versions"}))
-    parts.append(_dict_table(result["provenance"].get("versions", {})))
+    parts.append(dict_table(result["provenance"].get("versions", {})))
     parts.append("</body></html>")
     return "\n".join(parts)
 
