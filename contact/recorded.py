@@ -106,8 +106,9 @@ def _deliver(step: _Step, pending: list, until_ns: int, checkers: dict, widths: 
         if arrival_ns > until_ns:
             return pending[index:]
         name, checker = checkers[frame_id]
-        if frame_id in commands:
-            step.command = tuple(checker.codec.decode(data)[:widths[name]])
+        if frame_id in commands:       # a corrupted one is not what the node commanded: the last good one stays
+            if checker.check(data).usable:
+                step.command = tuple(checker.codec.decode(data)[:widths[name]])
             continue
         check = checker.check(data)
         if check.status is not FrameStatus.OK:

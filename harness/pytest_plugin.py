@@ -17,8 +17,16 @@ def pytest_addoption(parser) -> None:
     group.addoption("--run-slow", action="store_true", default=False, help="also run plans tagged slow")
     group.addoption("--plan-out", default=None, metavar="DIR",
                     help="write each plan's outputs (result.json, CAN log, report) under DIR")
-    group.addoption("--campaign-workers", type=int, default=2, metavar="N",
+    group.addoption("--campaign-workers", type=_at_least_one, default=2, metavar="N",
                     help="Dask worker processes for a campaign file's runs (default 2)")
+
+
+def _at_least_one(text: str) -> int:
+    import argparse
+
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: a campaign needs at least one worker")
+    return int(text)
 
 
 def pytest_configure(config) -> None:
@@ -154,8 +162,8 @@ class CampaignItem(pytest.Item):
         store = ResultStore(folder)
         options = EngineOptions(workers=self.config.getoption("--campaign-workers"), progress=False)
         self.outcome = run_campaign(self.campaign, options, store)
-        if self.outcome.interrupted:
-            raise RunEndedInError(f"{self.campaign.path}: the campaign was interrupted")
+        if self.outcome.interrupted:      # Ctrl-C: the session stops, as it does for a plan
+            pytest.exit(f"{self.campaign.path}: the campaign was interrupted (its finished runs are stored)", 2)
         sweeps = ResultStore(folder, SWEEP_FILE) if self.campaign.model.sweep is not None else None
         _, self.judged = write_campaign_outputs(self.campaign.model, store, self.outcome.keys,
                                                 self.outcome.breakpoints, sweeps)

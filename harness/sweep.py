@@ -73,6 +73,8 @@ def load_run(folder: str | Path) -> RecordedRun:
         result = json.loads(result_path.read_text())
     except (OSError, ValueError) as error:
         raise SweepError(f"{result_path}: cannot read the run's result ({error})") from None
+    if not isinstance(result, dict):
+        raise SweepError(f"{result_path}: not a run's result (a JSON object)")
     plan_file = next((p for p in (folder / "plan.json", folder / "plan.toml") if p.is_file()), None)
     source = result.get("plan_path") or str(plan_file)
     try:
@@ -85,7 +87,15 @@ def load_run(folder: str | Path) -> RecordedRun:
     traces_path = folder / "traces.parquet"
     if not logs or not traces_path.is_file():
         raise SweepError(f"{folder}: a sweep needs the run's CAN log and traces.parquet (run it with --out)")
-    return RecordedRun(folder, loaded, result, read_table(traces_path), logs[0])
+    import pyarrow as pa
+
+    try:
+        traces = read_table(traces_path)
+    except (OSError, pa.ArrowException) as error:
+        raise SweepError(f"{traces_path}: cannot read the run's traces ({error})") from None
+    if "time" not in traces:
+        raise SweepError(f"{traces_path}: not a run's traces (no time column)")
+    return RecordedRun(folder, loaded, result, traces, logs[0])
 
 
 def offline_outputs(run: RecordedRun) -> RecordedOutputs:
@@ -95,10 +105,16 @@ def offline_outputs(run: RecordedRun) -> RecordedOutputs:
         raise SweepError(f"{run.loaded.path}: dut.node: the run had no DUT to sweep")
     try:
         node = load_node_class(dut.node)
-        path = node.offline_path(dut.preset, dict(dut.config)) if hasattr(node, "offline_path") else None
-        replay = load_dut_class(path) if path is not None else None
     except DutLoadError as error:
         raise SweepError(f"{run.loaded.path}: {error}") from None
+    try:
+        path = node.offline_path(dut.preset, dict(dut.config)) if hasattr(node, "offline_path") else None
+        replay = load_dut_class(path) if path is not None else None
+    except Exception as error:   # noqa: BLE001 (the node's or the preset's own failure, named)
+        reason = str(error).removeprefix("dut.node: ")
+        raise SweepError(f"{run.loaded.path}: dut.preset: the offline path of {dut.node}'s preset: {reason}") from None
+    if replay is not None and not callable(replay):
+        raise SweepError(f"{run.loaded.path}: dut.preset: the offline path {path} is not a function")
     if replay is None:
         raise SweepError(f"{run.loaded.path}: dut.preset: {dut.node}'s preset {dut.preset!r} names no offline path, "
                          "so its detectors cannot be replayed")

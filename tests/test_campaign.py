@@ -67,6 +67,10 @@ values = [1, 2]
     ("[campaign]\nname = 'x'\nplans = ['p.toml']\n[[axis]]\npath = 'plan.seed'\nvalues = [1]\n"
      "[[axis]]\npath = 'plan.seed'\nvalues = [2]\n", "axis plan.seed is given twice"),
     ("[campaign\n", "not a TOML file"),
+    ("[campaign]\nname = 'x'\nplans = ['p.toml']\n[sweep]\nthresholds = 'abc'\n", "sweep.thresholds: not a list"),
+    ("[campaign]\nname = 'x'\nplans = ['p.toml']\n[sweep]\nthresholds = '0.1,0.2'\n",
+     "values in one unit for several detectors"),
+    ("[campaign]\nname = 'x'\nplans = ['p.toml']\n[[expect]]\nsearch = 'mo'\nlow = 1\n", "not one of the searches"),
 ])
 def test_a_bad_campaign_file_is_one_line_and_exit_2(tmp_path, capsys, text, message, built_fmus):
     shutil.copy(PLAN, tmp_path / "p.toml")

@@ -8,6 +8,7 @@ import math
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 import xmlschema
 
@@ -193,3 +194,48 @@ values = [0.5]
 def test_a_path_no_element_takes_is_named(tmp_path, axis, message, built_fmus):
     with pytest.raises(CampaignError, match=message):
         load_campaign(_campaign(tmp_path, f"\n[[axis]]\n{axis}\n"))
+
+
+def test_an_expectation_that_matches_no_search_fails_rather_than_passing_by_silence():
+    model = MODEL.model_copy(update={"expect": [MODEL.expect[0].model_copy(update={"plans": "typo-*.toml"})]})
+    judged = [m for m in campaign_measurements(model, _runs()[:-1], BREAKPOINTS) if m.name.startswith("breakpoint")]
+    assert [(m.name, m.passed, m.value) for m in judged] == [("breakpoint.mo[typo-*.toml]", False, None)]
+
+
+def test_the_report_pools_only_this_sweep_and_per_factor(tmp_path):
+    """Rows of an earlier [sweep] on the same runs stay in the store but not in the report; a relative spec pools
+    each run's points by their factor of its own threshold, however the runs' own thresholds differ."""
+    model = MODEL.model_copy(update={"sweep": Campaign.model_validate(
+        {"campaign": {"name": "s", "plans": ["p"]}, "sweep": {"thresholds": "x0.5,2"}}).sweep, "expect": []})
+    runs = [row for row in _runs() if row["verdict"] != "error"]
+    store, sweeps = ResultStore(tmp_path), ResultStore(tmp_path, "sweeps.parquet")
+    for row in runs:
+        store.add(row, write=False)
+    digest = model.sweep.digest()
+    for index, run in enumerate(runs[:4]):
+        own = 0.01 * (index + 1)                     # every run its own threshold
+        for factor in (0.5, 1.0, 2.0):
+            sweeps.add({"key": f"{run['key']}:mo:{factor}", "sweep_key": f"{run['key']}-{digest}", "run": run["key"],
+                        "plan_path": run["plan_path"], "reason": "", "detector": "mo", "threshold": own * factor,
+                        "operating": factor == 1.0, "episodes": 4, "true_positives": 4 if factor < 2 else 2,
+                        "false_alarms": 3 if factor < 1 else 0, "non_contact_time": 60.0}, write=False)
+        sweeps.add({"key": f"{run['key']}:lw:old", "sweep_key": f"{run['key']}-0ld", "run": run["key"],
+                    "plan_path": run["plan_path"], "reason": "", "detector": "lw", "threshold": 1.0,
+                    "operating": True, "episodes": 4, "true_positives": 4, "false_alarms": 0,
+                    "non_contact_time": 60.0}, write=False)
+    from harness.campaign import report
+
+    seen = []
+    original = report._pooled
+    report._pooled = lambda rows, relative: seen.append(original(rows, relative)) or seen[-1]
+    try:
+        write_campaign_outputs(model, store, {row["key"] for row in runs}, None, sweeps)
+    finally:
+        report._pooled = original
+    page = (tmp_path / "report.html").read_text()
+    assert "ROC of mo" in page and "ROC of lw" not in page
+    curves = [curve for curve, _ in seen]
+    points = sum(len(curve) for curve in curves)
+    assert points == 3 * len(curves)                 # three factors, not twelve thresholds
+    pooled = np.vstack(curves)
+    assert set(np.round(pooled[:, 0], 9)) <= {1.0, 0.5} and set(np.round(pooled[:, 1], 9)) <= {0.0, 3.0}

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -207,3 +208,14 @@ def test_a_campaign_sweeps_every_run_and_stores_the_points_once(tmp_path, capsys
     assert harness_main(["campaign", str(swept), "--no-progress"]) == 0
     assert "0 ran now" in capsys.readouterr().out
     assert not list((tmp_path / "store").glob("runs/*"))    # the logs were scratch: nothing kept without --outputs
+
+
+def test_a_run_folder_with_broken_files_is_one_line(recorded, tmp_path):
+    broken = tmp_path / "broken"
+    shutil.copytree(recorded, broken)
+    (broken / "traces.parquet").write_bytes(b"not parquet")
+    done = _cli(broken)
+    assert done.returncode == 2 and "traces.parquet: cannot read the run's traces" in done.stderr, done.stderr
+    (broken / "result.json").write_text("[1]")
+    done = _cli(broken)
+    assert done.returncode == 2 and "not a run's result" in done.stderr

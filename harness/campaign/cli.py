@@ -41,6 +41,10 @@ def main(args: argparse.Namespace) -> int:
     try:
         campaign = load_campaign(args.campaign)
         store = ResultStore(Path(args.store) if args.store else campaign.store)
+        if campaign.model.sweep is not None:
+            from harness.campaign.engine import SWEEP_FILE
+
+            ResultStore(store.folder, SWEEP_FILE)      # readable, or one line now rather than a traceback later
     except (CampaignError, ValueError) as error:
         print(str(error), file=sys.stderr)
         return 2

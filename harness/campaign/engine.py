@@ -95,7 +95,7 @@ class CampaignRunner:
                    spec for spec in todo}
         try:
             with client.as_current():
-                _collect(futures, (self.store, self.sweeps), self.outcome, self.options, wait, name)
+                _collect(futures, (self.store, self.sweeps), self.outcome, self.options, wait, name, self.sweep)
         except KeyboardInterrupt:
             self.outcome.interrupted = True
             client.cancel(list(futures))
@@ -137,7 +137,7 @@ def run_campaign(campaign: ResolvedCampaign, options: EngineOptions, store: Resu
 
 
 def _collect(futures: dict, stores: tuple[ResultStore, ResultStore | None], outcome: CampaignOutcome,
-             options: EngineOptions, wait, campaign: str) -> None:
+             options: EngineOptions, wait, campaign: str, sweep: SweepSection | None) -> None:
     from tqdm import tqdm
 
     pending = set(futures)
@@ -148,8 +148,8 @@ def _collect(futures: dict, stores: tuple[ResultStore, ResultStore | None], outc
                     done, pending = wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
                 except TimeoutError:                  # nothing finished yet: look at the signals, wait again
                     continue
-                rows = [_row_of(future, futures[future], campaign) for future in done]
                 store, sweeps = stores
+                rows = [_row_of(future, futures[future], campaign, sweep) for future in done]
                 for row in rows:
                     swept = row.pop("sweep", [])
                     store.add(row, write=False)
@@ -163,13 +163,18 @@ def _collect(futures: dict, stores: tuple[ResultStore, ResultStore | None], outc
                 bar.update(len(rows))
 
 
-def _row_of(future, run: RunSpec, campaign: str) -> dict[str, Any]:
-    """The worker's row, or an error row when the run never came back (its worker died twice)."""
+def _row_of(future, run: RunSpec, campaign: str, sweep: SweepSection | None) -> dict[str, Any]:
+    """The worker's row, or an error row when the run never came back (its worker died twice); with a sweep, its
+    error row too, so that the run is not run again on the next call (only --retry-errors does)."""
     try:
         return future.result()
     except Exception as error:   # noqa: BLE001 (KilledWorker and any failure outside run_plan: recorded)
-        return base_row(run, campaign) | {"verdict": "error",
-                                          "reason": f"the run did not come back: {type(error).__name__}: {error}"}
+        reason = f"the run did not come back: {type(error).__name__}: {error}"
+        row = base_row(run, campaign) | {"verdict": "error", "reason": reason}
+        if sweep is not None:
+            row["sweep"] = [_sweep_base(run, sweep, campaign) | {"key": f"{sweep_key(run, sweep)}:error",
+                                                                  "reason": f"the run ended in error: {reason}"}]
+        return row
 
 
 def base_row(run: RunSpec, campaign: str) -> dict[str, Any]:
@@ -261,6 +266,9 @@ def swept_rows(run: RunSpec, folder: Path, sweep: SweepSection, campaign: str) -
         points = sweep_run(load_run(folder), sweep.detectors, sweep.thresholds)
     except SweepError as error:
         return [base | {"key": f"{base['sweep_key']}:error", "reason": str(error)}]
+    except Exception as error:   # noqa: BLE001 (an offline path's own failure: the sweep's row, the run kept)
+        return [base | {"key": f"{base['sweep_key']}:error",
+                        "reason": f"the offline path failed: {type(error).__name__}: {error}"}]
     return [base | {"key": f"{base['sweep_key']}:{row['detector']}:{row['threshold']!r}", "reason": ""} | row
             for row in point_rows(points)]
 

@@ -11,20 +11,26 @@ from harness.campaign.schema import Campaign
 from harness.measurements import Measurement, judge
 
 
-def campaign_measurements(model: Campaign, runs: list[dict[str, Any]],
-                          breakpoints: list[dict[str, Any]] | None) -> list[Measurement]:
+def campaign_measurements(model: Campaign, runs: list[dict[str, Any]], breakpoints: list[dict[str, Any]] | None,
+                          sweeps: list[dict[str, Any]] | None = None) -> list[Measurement]:
     errors = sum(row.get("verdict") == "error" for row in runs)
     out = [judge("campaign.run_errors", float(errors), "1", "==", 0.0, None)]
+    if model.sweep is not None:
+        failed = sum(bool(row.get("reason")) for row in sweeps or [] if not row.get("reason", "").startswith(
+            "the run ended in error"))                  # those are counted as run errors already
+        out.append(judge("campaign.sweep_errors", float(failed), "1", "==", 0.0, None))
     for expect in model.expect:
-        for row in breakpoints or []:
-            plan = os.path.basename(row["plan_path"])
-            if row["expect"] != expect.search or not fnmatch.fnmatch(plan, expect.plans):
-                continue
+        matched = [row for row in breakpoints or [] if row["expect"] == expect.search
+                   and fnmatch.fnmatch(os.path.basename(row["plan_path"]), expect.plans)]
+        if not matched:       # a typo in `plans`, or no search ran: judged, not passed by silence
+            out.append(judge(f"breakpoint.{expect.search}[{expect.plans}]", None, model.campaign.unit or "1",
+                             ">=" if expect.low is not None else "<=",
+                             expect.low if expect.low is not None else expect.high, expect.id))
+        for row in matched:
             name = f"breakpoint.{expect.search}[{breakpoint_label(row)}]"
-            value = row["breakpoint"]
             for op, limit in ((">=", expect.low), ("<=", expect.high)):
                 if limit is not None:
-                    out.append(judge(name, value, model.campaign.unit or "1", op, limit, expect.id))
+                    out.append(judge(name, row["breakpoint"], model.campaign.unit or "1", op, limit, expect.id))
     return out
 
 

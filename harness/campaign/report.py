@@ -32,6 +32,7 @@ COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 def render_campaign_report(model: Campaign, runs: list[dict[str, Any]], sweeps: list[dict[str, Any]],
                            breakpoints: list[dict[str, Any]] | None, measurements: list[Measurement]) -> str:
     runs = sorted(runs, key=lambda row: row["key"])             # the store's order is the workers' finishing order
+    sweeps = sorted(sweeps, key=lambda row: row["key"])
     name = model.campaign.name
     result = verdict(measurements)
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>campaign {html.escape(name)}</title>"
@@ -52,10 +53,16 @@ def render_campaign_report(model: Campaign, runs: list[dict[str, Any]], sweeps: 
         figures = [svg for axis in _plotted_axes(model, ok) for svg in _metric_plots(ok, axis)]
         figures += _margin_maps(ok, model)
         figures += _roc_plots([row for row in sweeps if row.get("plan_path") == plan and not row.get("reason")],
-                              model)
+                              model, model.sweep is not None and model.sweep.relative())
         if figures:
             parts.append(f"<h2>{html.escape(os.path.basename(plan))}</h2>")
             parts.extend(f"<div class=figure>{svg}</div>" for svg in figures)
+    failed_sweeps = [row for row in sweeps if row.get("reason")]
+    if failed_sweeps:
+        parts.append("<h2>Sweeps that failed</h2><table><tr><th>plan</th><th>point</th><th>reason</th></tr>" +
+                     "".join(f"<tr><td>{html.escape(row.get('plan', ''))}</td><td>{html.escape(_point(row))}</td>"
+                             f"<td>{html.escape(str(row['reason']))}</td></tr>" for row in failed_sweeps[:200]) +
+                     "</table>")
     errors = [row for row in runs if row.get("verdict") == "error"]
     if errors:
         parts.append("<h2>Runs that ended in error</h2><table><tr><th>plan</th><th>point</th><th>reason</th></tr>" +
@@ -191,7 +198,7 @@ def _margin_map(runs: list[dict[str, Any]], first: Axis, second: Axis, column: s
     return svg_figure(figure)
 
 
-def _roc_plots(sweeps: list[dict[str, Any]], model: Campaign) -> list[str]:
+def _roc_plots(sweeps: list[dict[str, Any]], model: Campaign, relative: bool) -> list[str]:
     """One ROC plot per detector: recall against false alarms per minute, the runs pooled per threshold (one curve
     per value of the first axis that has a few, seeds pooled), the runs' own thresholds marked."""
     if not sweeps:
@@ -206,7 +213,7 @@ def _roc_plots(sweeps: list[dict[str, Any]], model: Campaign) -> list[str]:
             groups[row.get(f"axis.{grouping.path}") if grouping else "all runs"].append(row)
         figure, ax = plt.subplots(figsize=(6.0, 4.0))
         for index, (value, members) in enumerate(sorted(groups.items(), key=lambda item: str(item[0]))):
-            curve, operating = _pooled(members)
+            curve, operating = _pooled(members, relative)
             colour = COLOURS[index % len(COLOURS)]
             label = f"{grouping.path} = {format_value(value)}" if grouping else str(value)
             ax.plot(curve[:, 1], curve[:, 0], marker=".", ms=4, color=colour, label=label)
@@ -223,8 +230,9 @@ def _roc_plots(sweeps: list[dict[str, Any]], model: Campaign) -> list[str]:
     return plots
 
 
-def _pooled(rows: list[dict[str, Any]]) -> tuple[np.ndarray, tuple[float, float] | None]:
-    """Per threshold, recall = Σ true positives ÷ Σ episodes and false alarms per minute = Σ false alarms ÷ Σ
+def _pooled(rows: list[dict[str, Any]], relative: bool) -> tuple[np.ndarray, tuple[float, float] | None]:
+    """Per threshold (per factor of each run's own threshold for a relative spec: runs whose own thresholds differ
+    pool their like points), recall = Σ true positives ÷ Σ episodes and false alarms per minute = Σ false alarms ÷ Σ
     non-contact minutes over the runs; the same for the runs' own thresholds."""
     def pool(members: list[dict[str, Any]]) -> tuple[float, float]:
         episodes = sum(r["episodes"] for r in members)
@@ -232,12 +240,14 @@ def _pooled(rows: list[dict[str, Any]]) -> tuple[np.ndarray, tuple[float, float]
         return (sum(r["true_positives"] for r in members) / episodes if episodes else math.nan,
                 sum(r["false_alarms"] for r in members) / minutes if minutes else math.nan)
 
-    by_threshold: dict[float, list[dict[str, Any]]] = defaultdict(list)
+    own = {(r["run"], r["detector"]): r["threshold"] for r in rows if r["operating"]}
+    by_point: dict[float, list[dict[str, Any]]] = defaultdict(list)
     for row in rows:
-        by_threshold[float(f"{row['threshold']:.12g}")].append(row)
-    curve = np.array([pool(by_threshold[t]) for t in sorted(by_threshold)])
-    own = [row for row in rows if row["operating"]]
-    return curve, (pool(own) if own else None)
+        value = row["threshold"] / own.get((row["run"], row["detector"]), 1.0) if relative else row["threshold"]
+        by_point[float(f"{value:.12g}")].append(row)
+    curve = np.array([pool(by_point[t]) for t in sorted(by_point)])
+    mine = [row for row in rows if row["operating"]]
+    return curve, (pool(mine) if mine else None)
 
 
 def _breakpoint_table(breakpoints: list[dict[str, Any]], model: Campaign) -> str:
@@ -283,8 +293,11 @@ def write_campaign_outputs(model: Campaign, store, keys: set[str], breakpoints: 
     from harness.outputs.junit import summary_tree, write_tree
 
     runs = [row for row in store.rows if row["key"] in keys]
-    sweeps = [row for row in sweeps_store.rows if row["run"] in keys] if sweeps_store is not None else []
-    measurements = campaign_measurements(model, runs, breakpoints)
+    sweeps = []
+    if sweeps_store is not None and model.sweep is not None:      # this [sweep]'s rows, not an earlier one's
+        digest = model.sweep.digest()
+        sweeps = [row for row in sweeps_store.rows if row["run"] in keys and row["sweep_key"] == f"{row['run']}-{digest}"]
+    measurements = campaign_measurements(model, runs, breakpoints, sweeps)
     page = render_campaign_report(model, runs, sweeps, breakpoints, measurements)
     from harness.campaign.store import write_text_atomically
 

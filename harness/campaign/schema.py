@@ -141,6 +141,22 @@ class SweepSection(Strict):
     thresholds: str = Field("x0.1:10:25", description="a,b,c or LOW:HIGH:COUNT (log-spaced); with x in front, "
                                                       "factors of each run's own threshold")
 
+    @model_validator(mode="after")
+    def _spec_usable(self) -> "SweepSection":
+        from harness.sweep import SweepError, thresholds_for
+
+        try:
+            thresholds_for(self.thresholds, 1.0)
+        except SweepError as error:
+            raise ValueError(f"sweep.thresholds: {str(error).split(': ', 1)[1]}") from None
+        if not self.thresholds.startswith("x") and (self.detectors is None or len(self.detectors) > 1):
+            raise ValueError(f"sweep.thresholds {self.thresholds!r}: values in one unit for several detectors; "
+                             "name one detector or give factors (x0.1:10:25)")
+        return self
+
+    def relative(self) -> bool:
+        return self.thresholds.startswith("x")
+
     def digest(self) -> str:
         """What a stored sweep is keyed by besides its run."""
         return hashlib.sha256(json.dumps(self.model_dump(), sort_keys=True).encode()).hexdigest()[:12]

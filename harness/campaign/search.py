@@ -85,9 +85,8 @@ def _start(bracket: Bracket, search: SearchSection) -> None:
     low, high = (search.passed(bracket.rows.get(end), expect) for end in (bracket.low, bracket.high))
     if low is None or high is None:
         end = bracket.low if low is None else bracket.high
-        row = bracket.rows.get(end) or {}
         bracket.outcome = (f"no pass/fail of {expect or 'the criteria'} at {end!r}: "
-                           f"{row.get('reason') or 'no expectation on it, or no value'}")
+                           f"{_why_none(bracket.rows.get(end), search, expect)}")
     elif low == high:
         bracket.outcome = f"no flip in the range ({'passes' if low else 'fails'} at both ends)"
 
@@ -95,12 +94,23 @@ def _start(bracket: Bracket, search: SearchSection) -> None:
 def _narrow(bracket: Bracket, value: Any, search: SearchSection) -> None:
     passed = search.passed(bracket.rows.get(value), bracket.expect)
     if passed is None:
-        reason = (bracket.rows.get(value) or {}).get("reason") or "no expectation on it, or no value"
-        bracket.outcome = f"no pass/fail of {bracket.expect} at {value!r}: {reason}"
+        reason = _why_none(bracket.rows.get(value), search, bracket.expect)
+        bracket.outcome = f"no pass/fail of {bracket.expect or 'the criteria'} at {value!r}: {reason}"
     elif passed == search.passed(bracket.rows[bracket.low], bracket.expect):
         bracket.low = value
     else:
         bracket.high = value
+
+
+def _why_none(row: dict[str, Any] | None, search: SearchSection, target: str) -> str:
+    if row is None:
+        return "the run is not stored"
+    if row.get("verdict") == "error":
+        return row.get("reason") or "the run ended in error"
+    metric = search.metric(target)
+    if f"m.{metric}" not in row:
+        return f"the runs report no {metric} (the plan's DUT does not run it)"
+    return "the plans judge no expectation on it" if search.expect is not None else f"{metric} has no value"
 
 
 def _table_row(bracket: Bracket, axis: Axis, search: SearchSection) -> dict[str, Any]:

@@ -64,8 +64,9 @@ def summary_tree(name: str, measurements: Iterable[Measurement], properties: dic
     listed = ET.SubElement(suite, "properties")
     for key, value in properties.items():
         ET.SubElement(listed, "property", {"name": key, "value": value})
-    for measurement in judged:
-        case = _case(suite, name, measurement.name + (f" [{measurement.id}]" if measurement.id else ""), 0.0)
+    for measurement in judged:     # a band is two cases of one name: each case says its side
+        case = _case(suite, name, f"{measurement.name} {measurement.op} {measurement.limit:g}"
+                     + (f" [{measurement.id}]" if measurement.id else ""), 0.0)
         if not measurement.passed:
             text = measurement.describe()
             ET.SubElement(case, "failure", {"message": text, "type": "ExpectationFailed"}).text = text
