@@ -5,15 +5,17 @@ detectors replayed, told the node's commands), with lost and corrupted frames; b
 from __future__ import annotations
 
 import json
+import contextlib
+import io
 import math
 import shutil
-import subprocess
-import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
 
+from harness.cli import main as harness_main
 from harness.outputs.sinks import write_outputs
 from harness.plan.loader import load_plan_data
 from harness.runner import RunOptions, run_plan
@@ -106,9 +108,19 @@ def recorded(tmp_path_factory):
     return folder / data["plan"]["name"]
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "harness.cli", "sweep", *map(str, args)], capture_output=True,
-                          text=True, timeout=300)
+@dataclass
+class Done:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def _cli(*args) -> Done:
+    """`harness sweep ARGS` in this process (the command line's own main; its output captured)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = harness_main(["sweep", *map(str, args)])
+    return Done(code, out.getvalue(), err.getvalue())
 
 
 def test_the_cli_prints_the_points_and_writes_them(recorded, tmp_path):

@@ -107,7 +107,10 @@ class CampaignRunner:
             from distributed import Client, LocalCluster
 
             # a worker dying under a run: the scheduler retries it once elsewhere, then the run's future fails
-            dask.config.set({"distributed.scheduler.allowed-failures": 1})
+            # the workers' statistical profiler walks the running thread's stack every 10 ms under the GIL: a
+            # run pays for it (bench_campaign.py, one worker: +17-31 % a run with it, +2.5-5.7 % without), and
+            # nobody reads the profile here
+            dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.worker.profile.enabled": False})
             if self.options.scheduler is None:
                 # the scheduler's HTTP endpoint moves to a free port when another cluster holds 8787: nothing to say
                 warnings.filterwarnings("ignore", message="Port 8787 is already in use", category=UserWarning)

@@ -27,6 +27,7 @@ MAX_CURVES = 6                   # more values of an axis than this: ROC curves 
 MAX_PLOTTED_METRICS = 8          # judged metrics beyond the detectors' plotted against each axis
 _DETECTOR_METRIC = re.compile(r"^m\.([a-z0-9_]+)\.recall$")
 COLOURS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+MARGIN_MAP = "RdYlGn"            # red outside the limit, green inside
 
 
 def render_campaign_report(model: Campaign, runs: list[dict[str, Any]], sweeps: list[dict[str, Any]],
@@ -179,23 +180,40 @@ def _margin_map(runs: list[dict[str, Any]], first: Axis, second: Axis, column: s
     if len(cells) < 2:
         return None
     points = sorted(cells)
-    xs, ys = np.array([p[0] for p in points]), np.array([p[1] for p in points])
-    mean = np.array([np.mean(cells[p]) for p in points])
-    span = float(np.max(np.abs(mean))) or 1.0
-    figure, ax = plt.subplots(figsize=(6.0, 4.2))
-    scatter = ax.scatter(xs, ys, c=mean, cmap="RdYlGn", vmin=-span, vmax=span, s=180, marker="s",
-                         edgecolors="#444", linewidths=0.4)
-    for x, y, value in zip(xs, ys, mean):
-        ax.annotate(f"{value:.2g}", (x, y), ha="center", va="center", fontsize=6)
-    for axis, setter in ((first, ax.set_xscale), (second, ax.set_yscale)):
-        if axis.scale == "log":
-            setter("log")
-    figure.colorbar(scatter, ax=ax, label="margin (+ inside the limit)")
+    mean = {point: float(np.mean(cells[point])) for point in points}
+    span = max(abs(v) for v in mean.values()) or 1.0
     name = column.removeprefix("margin.")
+    if first.values is not None and second.values is not None:   # a grid of given values: one cell each
+        figure = _cell_map(mean, span)
+    else:                                                          # sampled or searched points: a marker each
+        figure, ax = plt.subplots(figsize=(6.0, 4.2))
+        scatter = ax.scatter([p[0] for p in points], [p[1] for p in points], c=[mean[p] for p in points],
+                             cmap=MARGIN_MAP, vmin=-span, vmax=span, s=120, marker="s", edgecolors="#444",
+                             linewidths=0.4)
+        for axis, setter in ((first, ax.set_xscale), (second, ax.set_yscale)):
+            if axis.scale == "log":
+                setter("log")
+        figure.colorbar(scatter, ax=ax, label="margin (+ inside the limit)")
+    ax = figure.axes[0]
     ax.set_title(f"margin of {name} (mean over seeds)", fontsize=9)
     ax.set_xlabel(first.path)
     ax.set_ylabel(second.path)
     return svg_figure(figure)
+
+
+def _cell_map(mean: dict[tuple[float, float], float], span: float):
+    xs, ys = sorted({p[0] for p in mean}), sorted({p[1] for p in mean})
+    grid = np.full((len(ys), len(xs)), np.nan)
+    for (x, y), value in mean.items():
+        grid[ys.index(y), xs.index(x)] = value
+    figure, ax = plt.subplots(figsize=(1.6 + 0.9 * len(xs), 1.4 + 0.55 * len(ys)))
+    image = ax.imshow(grid, cmap=MARGIN_MAP, vmin=-span, vmax=span, origin="lower", aspect="auto")
+    for (x, y), value in mean.items():
+        ax.text(xs.index(x), ys.index(y), f"{value:.2g}", ha="center", va="center", fontsize=7)
+    ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
+    ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
+    figure.colorbar(image, ax=ax, label="margin (+ inside the limit)")
+    return figure
 
 
 def _roc_plots(sweeps: list[dict[str, Any]], model: Campaign, relative: bool) -> list[str]:
