@@ -58,20 +58,20 @@ def render_campaign_report(model: Campaign, runs: list[dict[str, Any]], sweeps: 
         if figures:
             parts.append(f"<h2>{html.escape(os.path.basename(plan))}</h2>")
             parts.extend(f"<div class=figure>{svg}</div>" for svg in figures)
-    failed_sweeps = [row for row in sweeps if row.get("reason")]
-    if failed_sweeps:
-        parts.append("<h2>Sweeps that failed</h2><table><tr><th>plan</th><th>point</th><th>reason</th></tr>" +
-                     "".join(f"<tr><td>{html.escape(row.get('plan', ''))}</td><td>{html.escape(_point(row))}</td>"
-                             f"<td>{html.escape(str(row['reason']))}</td></tr>" for row in failed_sweeps[:200]) +
-                     "</table>")
-    errors = [row for row in runs if row.get("verdict") == "error"]
-    if errors:
-        parts.append("<h2>Runs that ended in error</h2><table><tr><th>plan</th><th>point</th><th>reason</th></tr>" +
-                     "".join(f"<tr><td>{html.escape(row.get('plan', ''))}</td><td>{html.escape(_point(row))}</td>"
-                             f"<td>{html.escape(str(row.get('reason', '')))}</td></tr>" for row in errors[:200]) +
-                     "</table>")
+    parts.append(_reason_table("Sweeps that failed", [row for row in sweeps if row.get("reason") and not str(
+        row["reason"]).startswith("the run ended in error")]))       # those runs are listed below
+    parts.append(_reason_table("Runs that ended in error", [row for row in runs if row.get("verdict") == "error"]))
     parts.append("</body></html>")
     return "\n".join(parts)
+
+
+def _reason_table(title: str, rows: list[dict[str, Any]], most: int = 200) -> str:
+    """Rows that failed, with their point and reason (the first `most`); nothing when there are none."""
+    if not rows:
+        return ""
+    return (f"<h2>{html.escape(title)}</h2><table><tr><th>plan</th><th>point</th><th>reason</th></tr>" +
+            "".join(f"<tr><td>{html.escape(row.get('plan', ''))}</td><td>{html.escape(_point(row))}</td>"
+                    f"<td>{html.escape(str(row.get('reason', '')))}</td></tr>" for row in rows[:most]) + "</table>")
 
 
 def _by_plan(runs: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
