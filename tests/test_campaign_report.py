@@ -190,6 +190,8 @@ values = [0.5]
 @pytest.mark.parametrize("axis, message", [
     ('path = "fault[*].burst"\nvalues = [2]', "no element of the list has 'burst'"),
     ('path = "fault[nobody].step"\nvalues = [1e-5]', "the plan has no element named 'nobody'"),
+    ('path = "fault[*].step"\nvalues = [1e-5]\n[[axis]]\npath = "fault[1].step"\nvalues = [2e-5]',
+     r"axis fault\[1\].step: .*: axis fault\[\*\].step sets this value too"),
 ])
 def test_a_path_no_element_takes_is_named(tmp_path, axis, message, built_fmus):
     with pytest.raises(CampaignError, match=message):

@@ -54,13 +54,16 @@ class PlanResolver:
     def spec(self, point: dict[str, Any], check: bool = False) -> RunSpec:
         """The run of this point; `check` loads the resolved plan now, so that a bad point is a campaign error."""
         data = copy.deepcopy(self.base)
+        owners: dict[tuple[int, Any], str] = {}      # each plan value set, and the axis that set it
         for axis_path, value in point.items():
             for path in (axis_path, *self.linked.get(axis_path, ())):
-                _set(data, path, value, f"{self.campaign_path}: axis {path}: in {self.plan_path}")
+                _set(data, path, value, f"{self.campaign_path}: axis {path}: in {self.plan_path}", owners, axis_path)
         if check:
             _check(data, self.campaign_path, self.plan_path, point)
         # the source is the plan's own path: a relative golden trace is found beside it (the point is the row's)
-        artifacts = self.artifacts if "plant" not in str(point) else _artifact_hashes(self.plan_path, data)
+        paths = [path for axis_path in point for path in (axis_path, *self.linked.get(axis_path, ()))]
+        artifacts = self.artifacts if not any("plant" in p for p in paths) else \
+            _artifact_hashes(self.plan_path, data)
         return RunSpec(run_key(data, self.code, artifacts), str(self.plan_path), str(self.plan_path), point, data)
 
 
@@ -132,14 +135,16 @@ def _plan_data(plan_path: Path) -> dict[str, Any]:
         raise CampaignError(f"{plan_path}: not a readable plan ({str(error).splitlines()[0]})") from None
 
 
-def _set(data: dict[str, Any], axis_path: str, value: Any, where: str) -> None:
+def _set(data: dict[str, Any], axis_path: str, value: Any, where: str,
+         owners: dict[tuple[int, Any], str] | None = None, owner: str = "") -> None:
     """Set the value at the path: missing tables on the way are made (plant.params of a plan without one), list
     elements must exist (by index, or by their `name`); `[*]` is every element of the list that has the rest of
-    the path's first key (`fault[*].step`: every fault with a step), at least one."""
-    _set_parts(data, split_path(axis_path), value, where)
+    the path's first key (`fault[*].step`: every fault with a step), at least one. `owners` notes which axis set
+    each value: two axes setting one value (`fault[*].step` and `fault[0].step`) is an error."""
+    _set_parts(data, split_path(axis_path), value, where, {} if owners is None else owners, owner or axis_path)
 
 
-def _set_parts(node: Any, parts: list, value: Any, where: str) -> None:
+def _set_parts(node: Any, parts: list, value: Any, where: str, owners: dict, owner: str) -> None:
     part, rest = parts[0], parts[1:]
     if part == EVERY:
         if not isinstance(node, list):
@@ -149,7 +154,7 @@ def _set_parts(node: Any, parts: list, value: Any, where: str) -> None:
             raise CampaignError(f"{where}: no element of the list has {rest[0]!r}" if rest else
                                 f"{where}: [*] must be followed by a key")
         for item in having:
-            _set_parts(item, rest, value, where)
+            _set_parts(item, rest, value, where, owners, owner)
         return
     if isinstance(part, (int, Named)):
         part = _element(node, part, where)
@@ -157,13 +162,16 @@ def _set_parts(node: Any, parts: list, value: Any, where: str) -> None:
         raise CampaignError(f"{where}: {part!r} is not a table in the plan" if rest else
                             f"{where}: the value's parent is not a table in the plan")
     if not rest:
+        other = owners.setdefault((id(node), part), owner)
+        if other != owner:
+            raise CampaignError(f"{where}: axis {other} sets this value too")
         node[part] = value
         return
     if isinstance(node, dict) and part not in node:
         if isinstance(rest[0], (int, Named)):
             raise CampaignError(f"{where}: the plan has no list {part!r}")
         node[part] = {}
-    _set_parts(node[part], rest, value, where)
+    _set_parts(node[part], rest, value, where, owners, owner)
 
 
 def _element(node: Any, selector: int | Named, where: str) -> int:
