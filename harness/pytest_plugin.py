@@ -150,7 +150,7 @@ class CampaignItem(pytest.Item):
         self.judged: list = []
 
     def setup(self) -> None:
-        from harness.campaign.engine import SWEEP_FILE, EngineOptions, run_campaign
+        from harness.campaign.engine import EngineOptions, run_campaign
         from harness.campaign.report import write_campaign_outputs
         from harness.campaign.store import ResultStore
 
@@ -164,9 +164,8 @@ class CampaignItem(pytest.Item):
         self.outcome = run_campaign(self.campaign, options, store)
         if self.outcome.interrupted:      # Ctrl-C: the session stops, as it does for a plan
             pytest.exit(f"{self.campaign.path}: the campaign was interrupted (its finished runs are stored)", 2)
-        sweeps = ResultStore(folder, SWEEP_FILE) if self.campaign.model.sweep is not None else None
         _, self.judged = write_campaign_outputs(self.campaign.model, store, self.outcome.keys,
-                                                self.outcome.breakpoints, sweeps)
+                                                self.outcome.breakpoints)
         self.report = folder / "report.html"
 
     def runtest(self) -> None:

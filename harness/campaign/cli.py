@@ -42,7 +42,7 @@ def main(args: argparse.Namespace) -> int:
         campaign = load_campaign(args.campaign)
         store = ResultStore(Path(args.store) if args.store else campaign.store)
         if campaign.model.sweep is not None:
-            from harness.campaign.engine import SWEEP_FILE
+            from harness.campaign.store import SWEEP_FILE
 
             ResultStore(store.folder, SWEEP_FILE)      # readable, or one line now rather than a traceback later
     except (CampaignError, ValueError) as error:
@@ -73,14 +73,10 @@ def main(args: argparse.Namespace) -> int:
 
 def _judged(campaign, store, outcome) -> int:
     """The report and the JUnit summary from the store; exit 1 when a judged measurement is unmet."""
-    from harness.campaign.engine import SWEEP_FILE
     from harness.campaign.report import write_campaign_outputs
-    from harness.campaign.store import ResultStore
 
-    sweeps = ResultStore(store.folder, SWEEP_FILE) if campaign.model.sweep is not None else None
     try:
-        verdict, measurements = write_campaign_outputs(campaign.model, store, outcome.keys, outcome.breakpoints,
-                                                       sweeps)
+        verdict, measurements = write_campaign_outputs(campaign.model, store, outcome.keys, outcome.breakpoints)
     except OSError as error:
         print(f"harness campaign: {store.folder}: cannot write the report ({error})", file=sys.stderr)
         return 2

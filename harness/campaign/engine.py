@@ -17,10 +17,9 @@ from typing import Any
 
 from harness.campaign.resolve import ResolvedCampaign, RunSpec
 from harness.campaign.schema import SweepSection
-from harness.campaign.store import ResultStore
+from harness.campaign.store import SWEEP_FILE, ResultStore
 from harness.interrupts import INTERRUPTS
 
-SWEEP_FILE = "sweeps.parquet"
 SWEEP_SCRATCH = "harness-sweep-"     # a worker's temporary run folder for a sweep whose outputs are not kept
 #: seconds the client waits for a finished run before it looks at the signals again
 POLL_S = 0.25
@@ -144,6 +143,7 @@ def _collect(futures: dict, stores: tuple[ResultStore, ResultStore | None], outc
     from tqdm import tqdm
 
     pending = set(futures)
+    store, sweeps = stores
     with tqdm(total=len(pending), unit="run", disable=not options.progress, file=sys.stderr) as bar:
         with INTERRUPTS.interruptible():
             while pending:
@@ -151,7 +151,6 @@ def _collect(futures: dict, stores: tuple[ResultStore, ResultStore | None], outc
                     done, pending = wait(pending, timeout=POLL_S, return_when="FIRST_COMPLETED")
                 except TimeoutError:                  # nothing finished yet: look at the signals, wait again
                     continue
-                store, sweeps = stores
                 rows = [_row_of(future, futures[future], campaign, sweep) for future in done]
                 for row in rows:
                     swept = row.pop("sweep", [])
@@ -175,8 +174,7 @@ def _row_of(future, run: RunSpec, campaign: str, sweep: SweepSection | None) -> 
         reason = f"the run did not come back: {type(error).__name__}: {error}"
         row = base_row(run, campaign) | {"verdict": "error", "reason": reason}
         if sweep is not None:
-            row["sweep"] = [_sweep_base(run, sweep, campaign) | {"key": f"{sweep_key(run, sweep)}:error",
-                                                                  "reason": f"the run ended in error: {reason}"}]
+            row["sweep"] = _sweep_error(run, sweep, campaign, f"the run ended in error: {reason}")
         return row
 
 
@@ -223,8 +221,7 @@ def _executed(run: RunSpec, row: dict[str, Any], out_dir: str | None, sweep: Swe
         row |= {"verdict": "error", "reason": reason, "wall_time": time.perf_counter() - started,
                 "traceback": traceback.format_exc(limit=3)}
         if sweep is not None:
-            row["sweep"] = [_sweep_base(run, sweep, campaign) | {"key": f"{sweep_key(run, sweep)}:error",
-                                                                  "reason": f"the run ended in error: {reason}"}]
+            row["sweep"] = _sweep_error(run, sweep, campaign, f"the run ended in error: {reason}")
         return row
     row.update({"verdict": result.verdict, "reason": result.reason, "wall_time": time.perf_counter() - started,
                 "realtime_factor": _finite(result.timing.get("realtime_factor"))})
@@ -260,18 +257,22 @@ def _sweep_base(run: RunSpec, sweep: SweepSection, campaign: str) -> dict[str, A
     return {"sweep_key": sweep_key(run, sweep), "run": base.pop("key"), **base}
 
 
+def _sweep_error(run: RunSpec, sweep: SweepSection, campaign: str, reason: str) -> list[dict[str, Any]]:
+    """The one row of a sweep that could not be made: it marks the run's sweep as done, with the reason."""
+    return [_sweep_base(run, sweep, campaign) | {"key": f"{sweep_key(run, sweep)}:error", "reason": reason}]
+
+
 def swept_rows(run: RunSpec, folder: Path, sweep: SweepSection, campaign: str) -> list[dict[str, Any]]:
     """The sweep's rows for one run's folder: one per detector and threshold, or one with the reason it failed."""
     from harness.sweep import SweepError, load_run, point_rows, sweep_run
 
-    base = _sweep_base(run, sweep, campaign)
     try:
         points = sweep_run(load_run(folder), sweep.detectors, sweep.thresholds)
     except SweepError as error:
-        return [base | {"key": f"{base['sweep_key']}:error", "reason": str(error)}]
+        return _sweep_error(run, sweep, campaign, str(error))
     except Exception as error:   # noqa: BLE001 (an offline path's own failure: the sweep's row, the run kept)
-        return [base | {"key": f"{base['sweep_key']}:error",
-                        "reason": f"the offline path failed: {type(error).__name__}: {error}"}]
+        return _sweep_error(run, sweep, campaign, f"the offline path failed: {type(error).__name__}: {error}")
+    base = _sweep_base(run, sweep, campaign)
     return [base | {"key": f"{base['sweep_key']}:{row['detector']}:{row['threshold']!r}", "reason": ""} | row
             for row in point_rows(points)]
 

@@ -305,10 +305,15 @@ def _breakpoint_plot(breakpoints: list[dict[str, Any]], model: Campaign) -> str:
 
 def write_campaign_outputs(model: Campaign, store, keys: set[str], breakpoints: list[dict[str, Any]] | None,
                            sweeps_store=None) -> tuple[str, list[Measurement]]:
-    """report.html and junit.xml in the store's folder, from the rows of this campaign's runs (`keys`); returns
-    the verdict and the measurements."""
+    """report.html and junit.xml in the store's folder, from the rows of this campaign's runs (`keys`) and, with a
+    [sweep], of its sweeps (`sweeps_store`, by default the one beside the runs); returns the verdict and the
+    measurements."""
     from harness.campaign.judgement import campaign_measurements
+    from harness.campaign.store import SWEEP_FILE, ResultStore, write_text_atomically
     from harness.outputs.junit import summary_tree, write_tree
+
+    if model.sweep is not None and sweeps_store is None:
+        sweeps_store = ResultStore(store.folder, SWEEP_FILE)
 
     runs = [row for row in store.rows if row["key"] in keys]
     sweeps = []
@@ -317,8 +322,6 @@ def write_campaign_outputs(model: Campaign, store, keys: set[str], breakpoints: 
         sweeps = [row for row in sweeps_store.rows if row["run"] in keys and row["sweep_key"] == f"{row['run']}-{digest}"]
     measurements = campaign_measurements(model, runs, breakpoints, sweeps)
     page = render_campaign_report(model, runs, sweeps, breakpoints, measurements)
-    from harness.campaign.store import write_text_atomically
-
     write_text_atomically(page, store.folder / "report.html")
     verdicts = {v: str(sum(row.get("verdict") == v for row in runs)) for v in ("pass", "fail", "error")}
     tree = summary_tree(f"campaign.{model.campaign.name}", measurements,

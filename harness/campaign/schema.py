@@ -9,6 +9,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import Field, model_validator
 
+from harness.measurements import OPERATORS
 from harness.plan.fields import Strict
 
 #: an axis path: plan keys joined by dots, a list element by its index or its `name` in brackets (`fault[0].rate`,
@@ -75,8 +76,7 @@ class Criterion(Strict):
         value = row.get(f"m.{self.metric_for(detector)}")
         if not isinstance(value, (int, float)) or value != value:
             return None
-        return {">=": value >= self.value, "<=": value <= self.value, ">": value > self.value,
-                "<": value < self.value}[self.op]
+        return OPERATORS[self.op](value, self.value)
 
     def metric_for(self, detector: str) -> str:
         return self.metric.replace("{detector}", detector)

@@ -16,6 +16,7 @@ import pyarrow.parquet as pq
 from harness.interrupts import INTERRUPTS
 
 FILE_NAME = "runs.parquet"
+SWEEP_FILE = "sweeps.parquet"     # a campaign's threshold sweeps, a store of the same kind
 
 
 class ResultStore:
