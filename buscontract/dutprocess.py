@@ -13,6 +13,7 @@ import can
 
 from buscontract.busspec import BusOpenError, open_bus
 from buscontract.contract import ContractError
+from buscontract.rtprocess import asked_for
 from buscontract.sync import JoinTimeout, run_on_sync
 
 NodeFactory = Callable[[Any, argparse.Namespace, dict[str, Any]], Any]   # (stepper bus, arguments, config) -> node
@@ -32,6 +33,13 @@ def run_dut_process(prog: str, description: str | None, build: NodeFactory,
                         help="give up if no rig sends SYNC this long after start [s] (default 60)")
     parser.add_argument("--idle-timeout", type=float, default=10.0,
                         help="after the first SYNC: stop after this long without SYNC [s] (default 10)")
+    parser.add_argument("--runs", type=_positive, default=1, metavar="N",
+                        help="serve N runs one after another, a fresh node for each (a run ends when no SYNC comes "
+                             "for --idle-timeout; the node then announces itself again); default 1")
+    parser.add_argument("--realtime", action="store_true",
+                        help="ask for SCHED_FIFO, locked memory and no garbage-collection pauses (for a rig that "
+                             "paces by the wall clock); what the machine refuses is said on stderr")
+    parser.add_argument("--cpu", type=int, default=None, metavar="N", help="--realtime: pin the process to CPU N")
     if add_arguments is not None:
         add_arguments(parser)
     args = parser.parse_args(argv)
@@ -45,10 +53,15 @@ def run_dut_process(prog: str, description: str | None, build: NodeFactory,
         print(f"{prog}: {error}", file=sys.stderr)
         return 2
     try:
-        steps = run_on_sync(lambda stepper: build(stepper, args, config), bus, key, round(args.phase * 1e9),
-                            args.idle_timeout, args.join_timeout)
+        with asked_for(args.realtime, lambda line: print(f"{prog}: {line}", file=sys.stderr), cpu=args.cpu):
+            for served in range(1, args.runs + 1):
+                steps = run_on_sync(lambda stepper: build(stepper, args, config), bus, key,
+                                    round(args.phase * 1e9), args.idle_timeout, args.join_timeout)
+                if args.runs > 1:
+                    print(f"{prog}: run {served} of {args.runs}: {steps} steps", file=sys.stderr, flush=True)
     except JoinTimeout as error:
-        print(f"{prog}: {args.bus}: {error}", file=sys.stderr)
+        done = f" after {served - 1} of {args.runs} runs" if args.runs > 1 else ""
+        print(f"{prog}: {args.bus}: {error}{done}", file=sys.stderr)
         return 1
     except can.CanError as error:      # the hub closed the connection (it died), or the interface failed
         print(f"{prog}: {args.bus}: the bus went away: {error}", file=sys.stderr)
@@ -58,5 +71,13 @@ def run_dut_process(prog: str, description: str | None, build: NodeFactory,
         return 2
     finally:
         bus.shutdown()
-    print(f"{prog}: {steps} steps", file=sys.stderr)
+    if args.runs == 1:
+        print(f"{prog}: {steps} steps", file=sys.stderr)
     return 0
+
+
+def _positive(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: a whole number of runs, at least 1")
+    return int(text)
+

@@ -79,7 +79,16 @@ def _add_sweep(subparsers) -> None:
     parser.set_defaults(handler=sweep.main)
 
 
-COMMANDS: tuple[Callable, ...] = (_add_fmus, _add_bus, _add_plans, _add_campaign, _add_sweep)
+def _add_acceptance(subparsers) -> None:
+    from harness.acceptance import cli as acceptance_cli
+
+    parser = subparsers.add_parser("acceptance", help="run plans in real time against the controller under test and "
+                                                      "write the evidence pack; `acceptance verify PACK.zip` checks one")
+    acceptance_cli.add_arguments(parser)
+    parser.set_defaults(handler=acceptance_cli.main, takes_interrupts=True)
+
+
+COMMANDS: tuple[Callable, ...] = (_add_fmus, _add_bus, _add_plans, _add_campaign, _add_sweep, _add_acceptance)
 
 
 def build_parser() -> argparse.ArgumentParser:

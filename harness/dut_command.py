@@ -37,9 +37,9 @@ def _python() -> str:
     return sys.executable
 
 
-def dut_command(loaded, spec: str) -> str | None:
+def dut_command(loaded, spec: str, realtime: bool = False) -> str | None:
     """The shell command starting the plan's DUT on `spec` with the plan's preset and config (None if the plan
-    and its robot name no DUT node)."""
+    and its robot name no DUT node); `--realtime` for a run paced by the wall clock."""
     module = dut_module(loaded)
     if module is None:
         return None
@@ -49,4 +49,6 @@ def dut_command(loaded, spec: str) -> str | None:
     config = loaded.robot.node_config(loaded.plan.dut.node, loaded.plan.dut.config)
     if config:
         words += ["--config", json.dumps(config, separators=(",", ":"))]
+    if realtime:
+        words.append("--realtime")
     return shlex.join(words)

@@ -36,6 +36,7 @@ class MetricSources:
     has_actuators: bool
     diag_detectors: tuple[str, ...] = ()  # detectors whose per-sample output the contract's diag channel carries
     goal: str = ""                        # the operator's goal (the plan's [operator] goal)
+    realtime: bool = False                # steps paced by the wall clock (the plan's mode)
 
 
 Producer = Callable[[MetricSources], dict[str, str]]
@@ -88,7 +89,29 @@ def _bus(sources: MetricSources) -> dict[str, str]:
 
 @producer("safety")
 def _safety(sources: MetricSources) -> dict[str, str]:
-    return {"safety.command_timeouts": "1", "bus.rejected_commands": "1"} if sources.has_actuators else {}
+    """The actuator node's command timeout and the rig's safety functions (harness.safety); the heartbeat watchdog
+    only where a DUT takes part."""
+    if not sources.has_actuators:
+        return {}
+    out = {name: "1" for name in ("safety.command_timeouts", "bus.rejected_commands", "safety.limit_violations",
+                                  "safety.interlock_trips", "safety.estops", "safety.commands_blocked")}
+    out["safety.safe_state_time"] = "s"
+    if sources.has_dut:
+        out["safety.watchdog_trips"] = "1"
+    return out
+
+
+@producer("timing")
+def _timing(sources: MetricSources) -> dict[str, str]:
+    """A real-time run's pacing (harness.realtime) and the DUT's answer time on the wire: wall-clock figures, so
+    only a real-time plan may expect them."""
+    if not sources.realtime:
+        return {}
+    out = {"timing.lateness_p50": "s", "timing.lateness_p99": "s", "timing.lateness_max": "s",
+           "timing.late_steps": "1", "timing.late_step_fraction": "1"}
+    if sources.has_dut:
+        out.update({"timing.sync_command_latency_p50": "s", "timing.sync_command_latency_p99": "s"})
+    return out
 
 
 @producer("dut_reports")
@@ -165,9 +188,9 @@ def metric_sources(plan, robot, has_dut: bool, has_actuators: bool) -> MetricSou
     return MetricSources(tuple(detector_ids(robot.contract)), detector_traits(robot.contract),
                          frozenset(m.name for m in load_database(robot.contract).messages), has_dut,
                          plan.golden is not None, bool(plan.obstacle), has_actuators,
-                         tuple(diag_signals(robot.contract)), plan.operator.goal)
+                         tuple(diag_signals(robot.contract)), plan.operator.goal, plan.plan.mode == "realtime")
 
 
 _EVERYTHING = MetricSources((), DetectorTraits(), frozenset({"ObstacleMapEntry", "SensorFrameStatus", FORCE_REPORT,
                                                              LOCATION_REPORT, STIFFNESS_REPORT}), True, True,
-                            True, True, goal=SURFACE_GOAL)
+                            True, True, goal=SURFACE_GOAL, realtime=True)

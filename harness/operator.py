@@ -1,5 +1,5 @@
 """The operator above the DUT: sends the plan's goal as the contract's goal message (its parameters fill the
-message's signals by name, buscontract.goals), the enable at the start, the e-stop frame at its DBC cycle, tap
+message's signals by name, buscontract.goals), the enable at the start, the e-stop frame at its DBC cycle (and at once when the plan's e-stop is pressed or released), tap
 mode beside a motion goal, and the setpoints of a streamed goal at its message's cycle."""
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ from buscontract.codec import codecs_for
 from buscontract.e2e import E2ESender
 from buscontract.frames import codec_flags, frame_io
 from buscontract.goals import GoalMessage, goal_messages
-from harness.plan.schema import OperatorSection
+from harness.plan.schema import EStop, OperatorSection
 
 NS_PER_S = 1_000_000_000
 
 
 class OperatorNode:
-    def __init__(self, bus: can.BusABC, contract: str, goal: OperatorSection):
+    def __init__(self, bus: can.BusABC, contract: str, goal: OperatorSection, estops: list[EStop] = ()):
         self.bus = bus
         self._send_frame, _ = frame_io(bus)
         self.goal = goal
@@ -30,7 +30,10 @@ class OperatorNode:
         self._estop_cycle_ns = self.goals["estop"].cycle_ns if "estop" in self.goals else 0
         self.goal_at_ns = round(goal.at * NS_PER_S)
         self._sent_goal = False
-        self._stopped = False
+        self._stopped = False          # the e-stop goal: pressed for good
+        self._estops = [(round(e.at * NS_PER_S), None if e.release is None else round(e.release * NS_PER_S))
+                        for e in estops]
+        self.estopped = False          # the e-stop is pressed now (the goal's, or one of the plan's)
 
     def _frame_of(self, message: GoalMessage, goal: OperatorSection) -> bytes:
         return self._encode(message.goal, goal.parameters if message.goal == goal.goal else {})
@@ -50,8 +53,11 @@ class OperatorNode:
         if now_ns >= self.goal_at_ns and not self._sent_goal:
             self._sent_goal = True
             self._send_goal()
-        if self._estop_cycle_ns and now_ns % self._estop_cycle_ns == 0:
-            self._send("estop", self._senders["estop"].encode((int(self._stopped),)))
+        pressed = self._stopped or any(at <= now_ns and (release is None or now_ns < release)
+                                       for at, release in self._estops)
+        edge, self.estopped = pressed != self.estopped, pressed
+        if self._estop_cycle_ns and (edge or now_ns % self._estop_cycle_ns == 0):
+            self._send("estop", self._senders["estop"].encode((int(pressed),)))
         stream = self._stream
         if stream is not None and now_ns >= self.goal_at_ns and now_ns % stream.cycle_ns == 0:
             self._send(stream.goal, self._encode(stream.goal, stream.row_values(self._setpoint(now_ns / NS_PER_S))))
@@ -59,8 +65,7 @@ class OperatorNode:
     def _send_goal(self) -> None:
         name = self.goal.goal
         if name == "estop":
-            self._stopped = True
-            self._send("estop", self._senders["estop"].encode((1,)))
+            self._stopped = True       # sent below, as the e-stop's edge
             return
         if "tap" in self._frames and name != "tap":
             self._send("tap", self._frames["tap"])

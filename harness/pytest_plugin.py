@@ -1,5 +1,6 @@
 """The rig's pytest plugin (entry point `pytest11`): `pytest test_plans/` collects every plan as an item (its tags
-as markers; `slow` plans, and any plan over 30 s simulated, are skipped unless `--run-slow`), fails with the unmet
+as markers; `slow` plans, and any plan over 30 s simulated, are skipped unless `--run-slow`, real-time plans
+unless `--run-realtime`), fails with the unmet
 expectations, and reports a run that ended in error as a pytest error. A campaign file there (a [campaign] table)
 is an item too: its runs on a local Dask cluster into a store of the test's, failing with its unmet judged
 measurements. Fixtures `plant`, `can_bus` and `dut` serve tests written in Python."""
@@ -15,6 +16,8 @@ SLOW_AFTER_S = 30.0
 def pytest_addoption(parser) -> None:
     group = parser.getgroup("harness", "contact-robot HIL rig")
     group.addoption("--run-slow", action="store_true", default=False, help="also run plans tagged slow")
+    group.addoption("--run-realtime", action="store_true", default=False,
+                    help="also run real-time plans (plan.mode = realtime: paced by the wall clock, in process)")
     group.addoption("--plan-out", default=None, metavar="DIR",
                     help="write each plan's outputs (result.json, CAN log, report) under DIR")
     group.addoption("--campaign-workers", type=_at_least_one, default=2, metavar="N",
@@ -104,6 +107,9 @@ class PlanItem(pytest.Item):
 
         if "slow" in self.keywords and not self.config.getoption("--run-slow"):
             pytest.skip("slow plan: run with --run-slow")
+        if self.loaded.plan.plan.mode == "realtime" and not self.config.getoption("--run-realtime"):
+            pytest.skip("a real-time plan: it takes its duration in wall time and judges this machine's timing; run "
+                        "it with `harness acceptance` or --run-realtime")
         out = self.config.getoption("--plan-out")
         out_dir = Path(out) if out else self.config._tmp_path_factory.mktemp("plans")  # noqa: SLF001
         try:

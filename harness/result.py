@@ -121,6 +121,7 @@ def compute_metrics(loaded: LoadedPlan, record) -> tuple[dict[str, float], list[
         metrics.update(detector_separations(record.traces, episodes, plan.plan.window, diag_signals(loaded.robot.contract)))
     metrics.update(record.bus)
     metrics.update(record.safety)
+    metrics.update(getattr(record, "timing_metrics", {}))
     map_error = _map_error(plan, record.map_entries)
     if map_error is not None:
         metrics["map.error"] = map_error
@@ -217,11 +218,12 @@ def _verdict(record, measurements: list[Measurement], comparison) -> tuple[str, 
     if comparison is not None and comparison.problem:
         return "error", comparison.describe()
     failed = [m for m in measurements if m.judged and not m.passed]
+    ended = [f"ended early: {record.ended}"] if getattr(record, "ended", None) else []
     if not failed:
-        return "pass", ""
+        return "pass", "; ".join(ended)
     reasons = [comparison.describe() if m.name == "golden.max_deviation" and comparison else m.describe()
                for m in failed]
-    return "fail", "; ".join(reasons)
+    return "fail", "; ".join(ended + reasons)
 
 
 def write_result_json(result: Result, path: Path) -> None:

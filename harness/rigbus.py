@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from typing import Callable
+from typing import Callable, Sequence
 
 import can
 
@@ -14,11 +14,12 @@ from buscontract.busspec import HUB, open_bus, parse_bus_spec
 from buscontract.frames import Frame, FrameEndpoint, message_frame
 from buscontract.sync import ANNOUNCE_PERIOD, DutVersion, SyncConvention
 from harness.bus.direct import DirectChannel
-from harness.bus.faults import BuiltFaults
+from harness.bus.faults import BuiltFaults, SenderFault
 from harness.bus.network import LockstepNetwork, compiled_refusal
 from harness.bus.vtime import timestamp_of
 
 RIG_NODES = ("plant", "operator", "sync")
+WALL_STAMP_TRUST_NS = 1_000_000_000   # a receive stamp more than 1 s old (or in the future) is another clock's
 JOIN_LINGER = 1.5          # announcement periods the join listens on after the first Version (for a second DUT)
 
 
@@ -49,6 +50,7 @@ class LockstepRig:
 
     def __init__(self, bitrate: int, data_bitrate: int | None, exact_stuffing: bool, faults: BuiltFaults,
                  listeners: list, with_dut: bool, reference_bus: bool = False):
+        self.paced = False
         #: why the main bus runs the Python model, or None: it runs compiled (harness/kernel/bus.c)
         self.python_bus_reason = "the run asked for the Python reference path" if reference_bus else \
             compiled_refusal(faults.send, faults.wire, faults.floods, exact_stuffing) or _log_refusal(listeners)
@@ -76,6 +78,14 @@ class LockstepRig:
     def wait_for_heartbeat(self, counter: int, t_ns: int) -> None:
         """In process the DUT steps in the runner's own thread: nothing to wait for."""
 
+    def pace(self, clock: Callable[[], int]) -> None:
+        """Real time: the lockstep bus keeps its virtual timing model, whose log stays in virtual time."""
+        self.paced = True
+
+    def idle(self, seconds: float) -> None:
+        """Real time, before a step's deadline: nothing arrives from outside, so sleep."""
+        time.sleep(seconds)
+
     def close(self) -> None:
         self.network.close()
         self.diag.close()
@@ -102,7 +112,7 @@ class _SharedEndpoint(FrameEndpoint, can.BusABC):
         super().__init__(channel=name)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self._rig.send(msg)
+        self._rig.send(msg, self.channel_info.removeprefix("external:"))
 
     def _recv_internal(self, timeout):
         return (self.rx.popleft() if self.rx else None), False
@@ -121,7 +131,8 @@ class ExternalRig:
     external = True
 
     def __init__(self, spec: str, contract: str, listeners: list, heartbeat_timeout: float,
-                 join_timeout: float | None = None, dut_command: str | None = None):
+                 join_timeout: float | None = None, dut_command: str | None = None,
+                 faults: Sequence[SenderFault] = ()):
         self.spec = spec
         self.contract = contract
         self.dut_command = dut_command     # how to start the plan's DUT (named when none joins)
@@ -140,15 +151,27 @@ class ExternalRig:
         self.dut_version: DutVersion | None = None     # from the Version frame the DUT joined with
         self.versions: list[DutVersion] = []            # every distinct Version seen (two DUTs: two, if they differ)
         self._awaited: int | None = None                # the counter of the last SYNC sent, until it is echoed
+        self.paced = False                              # real time: SYNC goes out on time, nobody waits
+        self._clock: Callable[[], int] | None = None    # real time: the run's clock [ns], which stamps the log
+        self.faults = list(faults)                      # the plan's frame faults: on the rig's sends, and in its
+                                                        # receiver for what arrives (the node is "dut")
 
-    def send(self, message: can.Message) -> None:
-        try:
-            self.connection.send(message)
-        except can.CanError as error:
-            raise self._lost(error) from None
-        if message.arbitration_id == self.convention.sync.frame_id and not message.is_error_frame:
-            self._awaited = self.convention.decode_sync(bytes(message.data)).counter
-        self._log(message)
+    def send(self, message: can.Message, node: str = "rig") -> None:
+        for sent in self._faulted(node, message):
+            try:
+                self.connection.send(sent)
+            except can.CanError as error:
+                raise self._lost(error) from None
+            if sent.arbitration_id == self.convention.sync.frame_id and not sent.is_error_frame:
+                self._awaited = self.convention.decode_sync(bytes(sent.data)).counter
+            self._log(sent)
+
+    def _faulted(self, node: str, message: can.Message) -> list[can.Message]:
+        """The frames the plan's faults leave of one frame `node` sends (or, as "dut", the rig receives)."""
+        frames = [message]
+        for fault in self.faults:
+            frames = [out for frame in frames for out, _ in fault.on_send(node, frame, self.now_ns)]
+        return frames
 
     def _recv(self, timeout: float) -> can.Message | None:
         try:
@@ -159,8 +182,9 @@ class ExternalRig:
     def _lost(self, error: Exception) -> BusLost:
         return BusLost(f"{self.where} closed the connection (t = {self.now_ns / 1e9:.3f} s): {error}")
 
-    def _log(self, message: can.Message) -> None:
-        stamped = can.Message(timestamp=timestamp_of(self.now_ns), arbitration_id=message.arbitration_id,
+    def _log(self, message: can.Message, received: bool = False) -> None:
+        now_ns = self.now_ns if self._clock is None else self._run_time(message if received else None)
+        stamped = can.Message(timestamp=timestamp_of(now_ns), arbitration_id=message.arbitration_id,
                               is_extended_id=message.is_extended_id, is_error_frame=message.is_error_frame,
                               dlc=message.dlc, data=message.data, is_fd=message.is_fd,
                               bitrate_switch=message.bitrate_switch,
@@ -168,16 +192,35 @@ class ExternalRig:
         for listener in self.listeners:
             listener(stamped)
 
+    def _run_time(self, received: can.Message | None) -> int:
+        """Real time: when a frame was on the wire, in ns since step 0's deadline. A received frame keeps the time
+        its interface stamped it with (the hub's, a kernel's or an adapter's receive time on the wall clock) when
+        that stamp is plausible, so the log does not charge the DUT with the rig's own step; else it is now."""
+        now = self._clock()
+        if received is not None and received.timestamp:
+            stamped = round(received.timestamp * 1e9) - self._wall_offset_ns
+            if now - WALL_STAMP_TRUST_NS <= stamped <= now:
+                now = stamped
+        return max(0, now)
+
     def _route(self, message: can.Message) -> None:
-        self._log(message)
-        self.buses["plant"].rx.append(message)
-        self._observed.append(message)
+        """A frame from the bus: logged as the wire carried it and checked for the join and the lockstep step (a
+        second DUT, the echoing heartbeat); what the plan's faults in the rig's receiver leave of it then reaches
+        the plant side and the rig's monitor (events, the watchdog)."""
+        self._log(message, received=True)
+        self._check(message)
+        for received in self._faulted("dut", message) if self.faults else (message,):
+            self.buses["plant"].rx.append(received)
+            self._observed.append(received)
+
+    def _check(self, message: can.Message) -> None:
         if message.is_error_frame:
             return
         if message.arbitration_id == self.convention.heartbeat.frame_id:
             heartbeat = self.convention.decode_heartbeat(bytes(message.data))
             if heartbeat.ready:   # a not-ready heartbeat is the DUT's announcement: it closes no step
-                if heartbeat.sync_counter != self._awaited:
+                # in real time an echo may come after the next SYNC went out, so only lockstep can tell a second DUT
+                if heartbeat.sync_counter != self._awaited and not self.paced:
                     # one DUT echoes each SYNC once, before the rig sends the next: this echo is a second DUT's
                     counter = heartbeat.sync_counter
                     raise DutConflict(self._conflict(
@@ -236,9 +279,26 @@ class ExternalRig:
         while (message := self._recv(0.0)) is not None:
             self._route(message)
 
+    def pace(self, clock: Callable[[], int]) -> None:
+        """Real time from now: frames are stamped by `clock` (ns since step 0's deadline) as they are sent or
+        arrive, and no step waits for the DUT's heartbeat."""
+        self.paced = True
+        self._clock = clock
+        self._wall_offset_ns = time.time_ns() - clock()
+
+    def idle(self, seconds: float) -> None:
+        """Real time, before a step's deadline: receive (and stamp) what arrives, for at most `seconds`."""
+        message = self._recv(seconds)
+        if message is not None:
+            self._route(message)
+
     def wait_for_heartbeat(self, counter: int, t_ns: int) -> None:
-        """Block until the DUT echoes SYNC `counter`; every frame that arrives meanwhile is routed."""
+        """Block until the DUT echoes SYNC `counter`; every frame that arrives meanwhile is routed. In real time
+        nothing blocks: what has arrived is routed and the step goes on."""
         self.now_ns = t_ns
+        if self.paced:
+            self.advance(t_ns)
+            return
         deadline = time.monotonic() + self.timeout
         while self.last_heartbeat != counter:
             remaining = deadline - time.monotonic()

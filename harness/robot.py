@@ -12,10 +12,11 @@ from typing import Any
 
 from harness.fixture_files import read_toml
 from harness.plant import PROJECT_ROOT
+from harness.safety import SafetySpec, parse_safety
 
 ROBOT_DIR = PROJECT_ROOT / "fixtures" / "robots"
 _NAME = re.compile(r"[a-z][a-z0-9_]*")
-_KEYS = {"name", "fmu", "contract", "mapping", "sensors", "sites", "impact_site", "dut", "dut_config", "bus"}
+_KEYS = {"name", "fmu", "contract", "mapping", "sensors", "sites", "impact_site", "dut", "dut_config", "bus", "safety"}
 _BUS_KEYS = {"bitrate", "data_bitrate"}
 PACKAGED = "buscontract:"
 
@@ -49,6 +50,7 @@ class Robot:
     bus: BusSettings
     impact_site: str = ""                  # where a plan's pulse acts when it names no site ("": the first)
     dut_config: Mapping[str, Any] = field(default_factory=dict)   # the production node's config for this robot
+    safety: SafetySpec = SafetySpec()      # the heartbeat watchdog and the command-limit interlocks
 
     def node_config(self, node: str, config: Mapping[str, Any]) -> dict[str, Any]:
         """The config a plan's DUT node is built with: this robot's `dut_config` under the plan's own keys when the
@@ -128,7 +130,8 @@ def load_robot(path: str | Path) -> Robot:
         fail("dut_config", "a table of the production node's config keys")
     return Robot(data["name"], path, str(data["fmu"]), _contract(data["contract"], path, fail),
                  _file(data["mapping"], path, "mapping", fail), _file(data["sensors"], path, "sensors", fail),
-                 tuple(sites), data.get("dut"), _bus(data.get("bus", {}), fail), impact_site, dut_config)
+                 tuple(sites), data.get("dut"), _bus(data.get("bus", {}), fail), impact_site, dut_config,
+                 parse_safety(data.get("safety"), fail))
 
 
 def _file(value: object, source: Path, key: str, fail) -> Path:

@@ -42,6 +42,11 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run against a DUT in another process on --bus (it steps on SYNC)")
     parser.add_argument("--heartbeat-timeout", type=float, default=5.0, metavar="S",
                         help="external DUT: seconds to wait for each heartbeat (default 5)")
+    parser.add_argument("--realtime", action="store_true",
+                        help="pace the steps by the wall clock (as a plan's `mode = \"realtime\"`): the rig never "
+                             "waits for the DUT, and each step's lateness is measured")
+    parser.add_argument("--cpu", type=int, default=None, metavar="N",
+                        help="real time: pin the run to CPU N (default: the last CPU it may use)")
     parser.add_argument("--log-format", choices=LOG_FORMATS, default="blf",
                         help="the CAN log: can.blf (default), can.log (candump, for `cantools decode`) or can.asc")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -58,7 +63,8 @@ def _options(args: argparse.Namespace) -> RunOptions:
     return RunOptions(bus=args.bus, seed=args.seed, dut=args.dut, out_dir=args.out,
                       heartbeat_timeout=args.heartbeat_timeout, progress=not args.no_progress,
                       log_format=getattr(args, "log_format", "blf"),
-                      reference_path=getattr(args, "reference_path", False))
+                      reference_path=getattr(args, "reference_path", False),
+                      realtime=getattr(args, "realtime", False), cpu=getattr(args, "cpu", None))
 
 
 def summary_line(result: Result) -> str:
@@ -79,6 +85,13 @@ def _main_run(args: argparse.Namespace, interrupts) -> int:
     except BAD_INPUT as error:
         print(f"harness run: {error}", file=sys.stderr)
         return 2
+    return run_plans(args, options, interrupts, Path(args.out))[0]
+
+
+def run_plans(args: argparse.Namespace, options: RunOptions, interrupts, out: Path,
+              prog: str = "harness run") -> tuple[int, list[Result]]:
+    """Load every plan of `args.plans` (all refused before any runs), run them into `out`, one summary line each;
+    the exit code (as `harness run`'s) and the results."""
     loaded: list[LoadedPlan] = []
     path = args.plans[0]
     try:
@@ -87,10 +100,10 @@ def _main_run(args: argparse.Namespace, interrupts) -> int:
                 loaded.append(load_plan(path))
                 check_runnable(loaded[-1], options)     # refused before any plan runs, not half-way
     except BAD_INPUT as error:
-        print(f"harness run: {error}", file=sys.stderr)
-        return 2
+        print(f"{prog}: {error}", file=sys.stderr)
+        return 2, []
     except KeyboardInterrupt:
-        return _interrupted_while_loading(path, args)
+        return _interrupted_while_loading(path, args, out), []
     # from here a signal stops only a run's steps (Run.execute); scoring and every output are written whole
     with interrupts.shielded():
         worst = 0
@@ -100,9 +113,9 @@ def _main_run(args: argparse.Namespace, interrupts) -> int:
             try:
                 result = run_plan(plan, options)
             except BAD_INPUT as error:
-                print(f"harness run: {error}", file=sys.stderr)
-                return 2
-            write_outputs(result, Path(args.out))
+                print(f"{prog}: {error}", file=sys.stderr)
+                return 2, results
+            write_outputs(result, out)
             results.append(result)
             print(summary_line(result), flush=True)
             worst = max(worst, EXIT[result.verdict])
@@ -110,13 +123,13 @@ def _main_run(args: argparse.Namespace, interrupts) -> int:
                 break
         if len(results) > 1:
             from harness.outputs.junit import write_junit
-            write_junit(results, Path(args.out) / "junit.xml")
+            write_junit(results, out / "junit.xml")
         if interrupts.take():
             left = len(loaded) - len(results)
             if left:
-                print(f"harness run: interrupted: {left} plan{'s' if left > 1 else ''} not run", file=sys.stderr)
+                print(f"{prog}: interrupted: {left} plan{'s' if left > 1 else ''} not run", file=sys.stderr)
                 worst = EXIT["error"]
-        return worst
+        return worst, results
 
 
 def _announce_external_dut(loaded: LoadedPlan, options: RunOptions) -> None:
@@ -127,7 +140,7 @@ def _announce_external_dut(loaded: LoadedPlan, options: RunOptions) -> None:
     from harness.runner import external_bus_spec
 
     spec = external_bus_spec(options.bus, loaded.robot.bus)     # an FD robot's DUT joins as FD too
-    command = dut_command(loaded, spec)
+    command = dut_command(loaded, spec, options.realtime or loaded.plan.plan.mode == "realtime")
     where = dut_bus(spec)
     if command is None:
         print(f"harness run: {loaded.plan.plan.name} waits for its DUT on {where} (the plan and its robot name no "
@@ -140,7 +153,7 @@ def _announce_external_dut(loaded: LoadedPlan, options: RunOptions) -> None:
 _PLAN_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")     # the schema's plan.name, so the folder is safe
 
 
-def _interrupted_while_loading(path: str, args: argparse.Namespace) -> int:
+def _interrupted_while_loading(path: str, args: argparse.Namespace, out: Path) -> int:
     """A signal while loading `path`: one line, exit 3, and out/<name>/result.json saying so if the file names
     its plan."""
     reason = "interrupted while loading the plan"
@@ -161,7 +174,7 @@ def _interrupted_while_loading(path: str, args: argparse.Namespace) -> int:
 
     result = Result(name, str(path), hashlib.sha256(raw).hexdigest(), "error", reason,
                     seed if isinstance(seed, int) else 0, [], [], {}, {"git": _git_commit()})
-    write_outputs(result, Path(args.out))
+    write_outputs(result, out)
     print(summary_line(result), flush=True)
     return EXIT["error"]
 

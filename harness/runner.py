@@ -36,6 +36,7 @@ from harness.plan.schema import Plan
 from harness.plant import FMUError, Plant, find_fmu
 from harness.plant_side import CompiledPlantSide, PythonPlantSide, plant_side_refusal
 from harness.rigbus import BusLost, DutConflict, DutError, DutTimeout, ExternalRig, LockstepRig
+from harness.safety import SafetySupervisor, WatchdogTrip
 from harness.sensors.chain import SensorChain, SensorFault
 from harness.step_path import step_path
 from harness.traces import DIAG_MESSAGE, TraceRecorder, diag_message_signals
@@ -55,6 +56,8 @@ class RunOptions:
     progress: bool = False               # a progress bar on stderr for runs longer than a few seconds
     log_format: str = "blf"              # the CAN log's suffix: blf, log (candump) or asc
     reference_path: bool = False         # every part of the step in its Python reference (harness.step_path)
+    realtime: bool = False               # pace the steps by the wall clock (also a plan's `mode = "realtime"`)
+    cpu: int | None = None               # real time: the CPU to pin the run to (None: the last one allowed)
 
 
 @dataclass
@@ -73,10 +76,12 @@ class RunRecord:
     dut_info: dict[str, Any]
     timing: dict[str, Any]            # wall-clock figures, and `path`: where each part of the step ran
     artifacts: dict[str, str] = field(default_factory=dict)
+    timing_metrics: dict[str, float] = field(default_factory=dict)   # a real-time run's timing.* measurements
     # the DUT's estimate reports, each stamped with the SYNC time of the step that sent it (buscontract.events)
     forces: list = field(default_factory=list)
     locations: list = field(default_factory=list)
     stiffnesses: list = field(default_factory=list)
+    ended: str | None = None          # why the run ended before its duration without an error (a watchdog trip)
 
 
 def _sensor_faults(plan: Plan) -> list[SensorFault]:
@@ -143,6 +148,10 @@ class Run:
         self.phase_ns = round(self.plan.plan.dut_phase * NS_PER_S)
         self.n_steps = round(self.plan.plan.duration * NS_PER_S / self.h_ns)
         self.dut_mode = options.dut or self.plan.dut.node
+        self.realtime = options.realtime or self.plan.plan.mode == "realtime"
+        self.pacer = None                    # real time: harness.realtime.Pacer
+        self.realtime_settings = None
+        self.answers = None                  # real time on an external bus: harness.answer_latency.AnswerLatency
         self.artifact_dir = Path(options.out_dir) / self._run_name() if options.out_dir else None
         # Built by _build; a run that fails half-built still closes and records what it got to make.
         self.plant: Plant | None = None
@@ -150,6 +159,7 @@ class Run:
         self.rig: LockstepRig | ExternalRig | None = None
         self.bus_faults: BuiltFaults | None = None
         self.receiver: ActuatorReceiver | None = None
+        self.supervisor: SafetySupervisor | None = None
         self.events = EventAssembler(self.contract)
         self.dut = None
         self.traces: TraceRecorder | None = None
@@ -189,6 +199,7 @@ class Run:
         return sorted({key for m in self.mapping.actuators for key in m.when})
 
     def _build_bus(self, parameters: dict) -> None:
+        self.mode_parameters = parameters
         self.recorder = None
         listeners = []
         if self.artifact_dir is not None:
@@ -198,9 +209,13 @@ class Run:
         if self.dut_mode == "external":
             from harness.dut_command import dut_command
 
+            if self.realtime:
+                listeners.append(self._answer_meter(parameters))
             spec = external_bus_spec(self.options.bus, self.robot.bus)
+            self.bus_faults = _bus_faults(self.plan, self.contract, self.seed)   # frame faults only (check_runnable)
             self.rig = ExternalRig(spec, self.contract, listeners, self.options.heartbeat_timeout,
-                                   dut_command=dut_command(self.loaded, spec))
+                                   dut_command=dut_command(self.loaded, spec, self.realtime),
+                                   faults=self.bus_faults.send)
         else:
             faults = _bus_faults(self.plan, self.contract, self.seed)
             self.bus_faults = faults
@@ -212,8 +227,11 @@ class Run:
         self.publisher = SensorPublisher(buses["plant"], self.mapping, self.sensors.channels, self.measured)
         self.receiver = ActuatorReceiver(buses["plant"], self.mapping, parameters, self.binding.input_names,
                                          self.binding.inputs, self.binding.output_names, self.binding.outputs)
-        self.operator = OperatorNode(buses["operator"], self.contract, self.plan.operator)
+        self.operator = OperatorNode(buses["operator"], self.contract, self.plan.operator, self.plan.safety.estop)
+        self.supervisor = self._build_supervisor()
         self.sync_convention = SyncConvention.for_robot(self.contract)
+        self._heartbeat_id = self.sync_convention.heartbeat.frame_id
+        self._last_echo: int | None = None
         self.sync = SyncSender(self.sync_convention)
         self.plant_side = self._build_plant_side(buses["sync"])
         diag = diag_message_signals(self.contract)
@@ -223,6 +241,34 @@ class Run:
         self.dut = self._build_dut()
         if self.rig.external:
             self.rig.join()   # the DUT process announces itself before SYNC 0; its Version is checked
+
+    def _answer_meter(self, parameters: dict):
+        """The SYNC → command latency, from the frames as the log stamps them (harness.answer_latency)."""
+        from harness.answer_latency import AnswerLatency
+        from buscontract.codec import codecs_for as codecs
+
+        messages = codecs(self.contract)
+        ids = [messages[m.message].frame_id for m in self.mapping.actuators_for(parameters)]
+        self.answers = AnswerLatency(SyncConvention.for_robot(self.contract), ids)
+        return self.answers
+
+    def _answers(self):
+        """The SYNC → command latencies: stamped as the frames came (an external bus), or read back from the CAN log
+        of the in-process bus, whose timing model stamped them in virtual time (none without a log)."""
+        if self.answers is None:
+            from harness.answer_latency import log_answer_latency
+            from harness.bus.recorder import read_log
+
+            meter = self._answer_meter(self.mode_parameters)
+            if self.artifact_dir is not None and self._can_log().is_file():
+                log_answer_latency(read_log(self._can_log()), meter)
+        return self.answers
+
+    def _build_supervisor(self) -> SafetySupervisor:
+        spec, commands = self.robot.safety, self.receiver.command_inputs()
+        guarded = [(limit, commands[limit.signal]) for limit in spec.limits if limit.signal in commands]
+        return SafetySupervisor(spec, guarded, self.binding.inputs, self.receiver.safe_values, self.h_ns,
+                                watchdog=self.dut_mode != "none", on_watchdog=self.plan.safety.on_watchdog)
 
     def _build_plant_side(self, sync_bus) -> PythonPlantSide | CompiledPlantSide:
         network = getattr(self.rig, "network", None)
@@ -252,13 +298,15 @@ class Run:
         with INTERRUPTS.installed() as interrupts, interrupts.shielded():
             started = time.perf_counter()
             step_times = np.zeros(self.n_steps)
-            error = None
+            error = ended = None
             try:
                 with interrupts.interruptible():
                     self._build()
                     self._steps(step_times)
             except KeyboardInterrupt:
                 error = "interrupted"
+            except WatchdogTrip as trip:       # the plan ends its run at a watchdog trip: judged, not an error
+                ended = str(trip)
             except FMUError as failure:
                 error = str(failure)
             except (BusLost, DutConflict, BusOpenError) as failure:   # the hub gone, two DUTs, no hub
@@ -275,21 +323,44 @@ class Run:
                 self._close()
             wall = time.perf_counter() - started
             record = self._record(error, wall, step_times)
+            record.ended = ended
             if interrupts.take() and record.verdict_error is None:
                 record.verdict_error = "interrupted"     # the signal came after the last step: the record is whole
             return record
 
     def _steps(self, step_times: np.ndarray) -> None:
         bar = self._progress_bar()
-        for n in range(self.n_steps):
-            t0 = time.perf_counter()
-            self._step(n)
-            step_times[n] = time.perf_counter() - t0
-            if bar is not None and n % 1000 == 999:
-                bar.update(1000 * self.h_ns / NS_PER_S)
+        if self.realtime:
+            self._paced_steps(step_times, bar)
+        else:
+            for n in range(self.n_steps):
+                t0 = time.perf_counter()
+                self._step(n)
+                step_times[n] = time.perf_counter() - t0
+                if bar is not None and n % 1000 == 999:
+                    bar.update(1000 * self.h_ns / NS_PER_S)
         if bar is not None:
             bar.close()
         self._record_row(self.n_steps, self.n_steps * self.h_ns, diag=False)
+
+    def _paced_steps(self, step_times: np.ndarray, bar) -> None:
+        """Real time: step n starts at its deadline on the monotonic clock (harness.realtime); the rig receives
+        while it waits and never waits for the DUT."""
+        from buscontract.rtprocess import PIN_LAST, RealtimeProcess
+        from harness.realtime import Pacer
+
+        self.pacer = pacer = Pacer(self.h_ns, self.n_steps, idle=self.rig.idle)
+        with RealtimeProcess(PIN_LAST if self.options.cpu is None else self.options.cpu) as settings:
+            self.realtime_settings = settings
+            pacer.start()
+            self.rig.pace(pacer.elapsed_ns)
+            for n in range(self.n_steps):
+                pacer.wait(n)
+                t0 = time.perf_counter()
+                self._step(n)
+                step_times[n] = time.perf_counter() - t0
+                if bar is not None and n % 1000 == 999:
+                    bar.update(1000 * self.h_ns / NS_PER_S)
 
     def _progress_bar(self):
         if not self.options.progress or self.plan.plan.duration < PROGRESS_AFTER_S:
@@ -310,6 +381,7 @@ class Run:
             self.dut.step(t_ns + self.phase_ns)
         rig.wait_for_heartbeat(sync_counter, t_ns + self.phase_ns)
         self._observe(t_ns)
+        self.supervisor.step(t_ns, self.operator.estopped)
         self._record_row(n, t_ns, diag=True)
         self.environment.write_inputs(t_ns / NS_PER_S, self.binding.inputs)
         self.binding.step(t_ns / NS_PER_S, self.h_ns / NS_PER_S)
@@ -325,6 +397,8 @@ class Run:
         self.events.sent_ns = t_ns if self.rig.external else max(0, t_ns - self.h_ns)
         for arbitration_id, flags, data in main:
             if not flags & ERROR:
+                if arbitration_id == self._heartbeat_id:
+                    self._heartbeat(data)
                 self.events.feed(arbitration_id, data)
         for arbitration_id, flags, data in diag:
             if flags & ERROR:
@@ -333,6 +407,13 @@ class Run:
                 self.diag_row = list(self.diag_codec.decode(data))
             else:
                 self.events.feed(arbitration_id, data)
+
+    def _heartbeat(self, data: bytes) -> None:
+        """A heartbeat feeds the watchdog when it is ready and its SYNC echo moved on (a frozen one does not)."""
+        heartbeat = self.sync_convention.decode_heartbeat(data)
+        if heartbeat.ready and heartbeat.sync_counter != self._last_echo:
+            self._last_echo = heartbeat.sync_counter
+            self.supervisor.heartbeat()
 
     def _record_row(self, n: int, t_ns: int, diag: bool) -> None:
         self.plant_side.record_row(n, t_ns / NS_PER_S, self.diag_row if diag else None)
@@ -364,6 +445,7 @@ class Run:
                                     log_format=self.options.log_format if self.artifact_dir is not None else None,
                                     python_bus_reason=getattr(self.rig, "python_bus_reason", None),
                                     python_plant_side_reason=self.plant_side_reason)}
+        timing_metrics = self._realtime_timing(timing)
         artifacts = {}
         if self.artifact_dir is not None and traces:
             from harness.traces import write_table
@@ -378,8 +460,22 @@ class Run:
         return RunRecord(self.plan.plan.name, error, self.plan.plan.duration, steps_done, traces,
                          self._detections(), dict(self.events.map),
                          self._bus_stats(), {**self._safety(), **self._dut_reports()}, self._dut_info(), timing,
-                         artifacts, list(self.events.forces), list(self.events.locations),
+                         artifacts, timing_metrics, list(self.events.forces), list(self.events.locations),
                          list(self.events.stiffnesses))
+
+    def _realtime_timing(self, timing: dict[str, Any]) -> dict[str, float]:
+        """A real-time run's pacing and the DUT's answers into `timing`; the timing.* measurements."""
+        if self.pacer is None:
+            return {}
+        from harness.realtime import lateness_summary
+
+        pacing = lateness_summary(self.pacer.lateness_ns[:self.pacer.steps], self.h_ns)
+        answers = self._answers().summary() if self.dut_mode != "none" else {}
+        timing.update(mode="realtime", realtime=self.realtime_settings.as_dict(), **pacing, **answers)
+        figures = {**pacing, **answers}
+        return {f"timing.{name}": float(value) for name, value in figures.items()
+                if name in ("lateness_p50", "lateness_p99", "lateness_max", "late_steps", "late_step_fraction",
+                            "sync_command_latency_p50", "sync_command_latency_p99")}
 
     def _detections(self):
         from harness.scoring import Detection
@@ -388,12 +484,12 @@ class Run:
 
     def _bus_stats(self) -> dict[str, float]:
         rig = self.rig
-        if not isinstance(rig, LockstepRig):
-            return {}
-        stats = rig.network.stats
-        mean, peak = stats.load(self.n_steps * self.h_ns)
         faults = self.bus_faults.all if self.bus_faults is not None else []
         lost = sum(f.counts.get(k, 0) for f in faults for k in ("dropped", "silenced"))
+        if not isinstance(rig, LockstepRig):      # an external bus: no timing model, only what the faults took
+            return {"bus.frames_lost": float(lost)} if rig is not None else {}
+        stats = rig.network.stats
+        mean, peak = stats.load(self.n_steps * self.h_ns)
         return {"bus.load_mean": mean, "bus.load_max": peak, "bus.error_frames": float(stats.error_frames),
                 "bus.frames_lost": float(lost), "bus.frames": float(stats.frames)}
 
@@ -401,8 +497,11 @@ class Run:
         receiver = self.receiver
         if receiver is None:
             return {}
-        return {"safety.command_timeouts": float(receiver.command_timeouts),
-                "bus.rejected_commands": float(sum(receiver.rejected.values()))}
+        out = {"safety.command_timeouts": float(receiver.command_timeouts),
+               "bus.rejected_commands": float(sum(receiver.rejected.values()))}
+        if self.supervisor is not None:
+            out.update(self.supervisor.counts.as_metrics(self.supervisor.watchdog, self.h_ns / NS_PER_S))
+        return out
 
     def _dut_reports(self) -> dict[str, float]:
         """The DUT's last SensorFrameStatus report on the bus (its own E2E verdicts), if it sent one."""
@@ -443,8 +542,16 @@ def execute_plan(loaded, options: RunOptions) -> RunRecord:
 def check_runnable(loaded, options: RunOptions) -> None:
     """What only the run options can rule out (ValueError: bad input). An external DUT joins once: it could not
     be told to start again for a plan's no-contact baseline run."""
-    if loaded.plan.plan.baseline and (options.dut or loaded.plan.dut.node) == "external":
+    external = (options.dut or loaded.plan.dut.node) == "external"
+    if loaded.plan.plan.baseline and external:
         raise ValueError(f"{loaded.path}: plan.baseline: a baseline run needs an in-process DUT, not an external one")
+    if external:
+        from harness.bus.faults import HUB_FAULT_KINDS
+
+        for i, fault in enumerate(loaded.plan.fault):
+            if fault.signal is None and fault.kind not in HUB_FAULT_KINDS:
+                raise ValueError(f"{loaded.path}: fault[{i}].kind: a {fault.kind} fault needs the lockstep bus's "
+                                 f"timing model; on an external bus the rig can {', '.join(HUB_FAULT_KINDS)}")
 
 
 def run_plan(loaded, options: RunOptions = RunOptions()):

@@ -244,7 +244,16 @@ class ActuatorReceiver:
         self.command_timeouts += 1
         log.warning("t=%.6f s: no valid command for %d cycles: plant held in its safe state", now_ns / 1e9,
                     self.timeout_ns // self.cycle_ns)
-        for target, source in zip(self._hold_targets, self._hold_sources):
-            self.inputs[target] = self.outputs[source]
-        for target, value in zip(self._set_targets, self._set_values):
+        for target, value in self.safe_values():
             self.inputs[target] = value
+
+    def safe_values(self) -> list[tuple[int, float]]:
+        """The safe state as (plant input, value) pairs now: held inputs at their plant outputs, the others at
+        their constants (the mapping's `[safe_state]`)."""
+        held = [(target, self.outputs[source]) for target, source in zip(self._hold_targets, self._hold_sources)]
+        return held + list(zip(self._set_targets, self._set_values))
+
+    def command_inputs(self) -> dict[str, int]:
+        """Each data signal of the active command messages -> the plant input (its index) it sets."""
+        return {accepted.codec.signal_names[position]: target for accepted in self._accepted.values()
+                for target, position in zip(accepted.targets, accepted.data_positions)}

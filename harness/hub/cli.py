@@ -11,6 +11,7 @@ import tomllib
 from pathlib import Path
 
 from buscontract.contract import ContractError, load_database
+from buscontract.rtprocess import asked_for
 from harness.bus.faults import as_frame_filter, build_bus_faults
 from harness.bus.recorder import Recorder
 from harness.hub.core import DEFAULT_CHANNEL, DEFAULT_PORT, Hub
@@ -43,6 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"time); they act on channel {DEFAULT_CHANNEL} (the main bus) only")
     parser.add_argument("--robot", help="whose bus contract names the --faults messages (needed with --faults)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the faults' random streams (default 0)")
+    parser.add_argument("--realtime", action="store_true",
+                        help="ask for SCHED_FIFO and locked memory, for rigs that pace by the wall clock (what the "
+                             "machine refuses is said on stderr)")
 
 
 def main_hub(args: argparse.Namespace) -> int:
@@ -75,7 +79,9 @@ def main_hub(args: argparse.Namespace) -> int:
         print(f"hub: socketcand on {hub.address}", flush=True)
         if hub.slcan_path:
             print(f"slcan: {hub.slcan_path}", flush=True)
-        hub.run()
+        # a hub runs for hours and its clients' buffers form cycles: its collector keeps running
+        with asked_for(getattr(args, "realtime", False), _say, cpu=None, pause_gc=False):
+            hub.run()
     except Exception as exc:
         print(f"{PROG}: the hub failed: {exc!r}", file=sys.stderr)
         return 3
@@ -107,3 +113,7 @@ def _fault_filter(args: argparse.Namespace):
         raise ValueError(f"{path}: bit_errors and babbling act on the wire timing: use them on the lockstep bus")
     started = time.monotonic_ns()
     return as_frame_filter(built.send, lambda: time.monotonic_ns() - started)
+
+
+def _say(line: str) -> None:
+    print(f"{PROG}: {line}", file=sys.stderr)

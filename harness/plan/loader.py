@@ -198,9 +198,21 @@ def check_plan(plan: Plan, source: str, golden_must_exist: bool = True) -> tuple
     _check_expectations(plan, sources, fail)
     _check_golden(plan, source, variables, channels, robot, golden_must_exist, fail)
     _check_start_inputs(plan, variables, mapping, fmu.stem, fail)
+    _check_safety(plan, robot, mapping, fail)
     _check_plant(fmu, plan.plant.params, plan.plant.inputs, plan.plan.step, fail)
     _check_dut(plan, robot, fail)
     return robot, interface
+
+
+def _check_safety(plan: Plan, robot: Robot, mapping, fail) -> None:
+    """The robot's command limits name command signals; the plan's e-stops need an e-stop goal to send."""
+    signals = {signal for message in mapping.actuators for signal in message.signals}
+    for limit in robot.safety.limits:
+        if limit.signal not in signals:
+            fail("plan.plant", f"{robot.source}: safety.limits.{limit.signal}: not a signal of any command message "
+                               f"({', '.join(sorted(signals)) or 'none'})")
+    if plan.safety.estop and "estop" not in goal_messages(robot.contract):
+        fail("safety.estop", f"the {robot.name} bus contract has no e-stop goal to send")
 
 
 def _check_params(plan: Plan, variables: dict, fmu: str, fail) -> None:
@@ -391,9 +403,9 @@ def _check_expectations(plan: Plan, sources: MetricSources, fail) -> None:
     available = available_metrics(sources)
     for i, expectation in enumerate(plan.expect):
         metric = expectation.metric
-        if metric.startswith(TIMING_PREFIX):
-            fail(f"expect[{i}].metric", f"{metric!r} is a wall-clock figure: it is reported, never expected (no "
-                                        f"timed asserts)")
+        if metric.startswith(TIMING_PREFIX) and not sources.realtime:
+            fail(f"expect[{i}].metric", f"{metric!r} is a wall-clock figure: only a real-time plan (plan.mode = "
+                                        f"\"realtime\") may expect it; a lockstep plan reports it (no timed asserts)")
         if metric.startswith("golden.") and plan.golden is None:
             fail(f"expect[{i}].metric", "golden.max_deviation needs a [golden] section")
         if metric not in available:

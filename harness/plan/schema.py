@@ -37,6 +37,9 @@ class PlanSection(Strict):
                                      description="CAN FD data-phase bitrate [bit/s]; default: the robot's (none: "
                                                  "classic CAN)")
     exact_stuffing: bool = Field(True, description="exact stuff bits (True) or the worst case (fast mode)")
+    mode: Literal["lockstep", "realtime"] = Field(
+        "lockstep", description="lockstep: virtual time, the rig waits for the DUT (CI); realtime: steps paced by "
+                                "the wall clock, the rig never waits (acceptance runs; `harness run --realtime`)")
 
     @model_validator(mode="after")
     def _phase_inside_step(self) -> "PlanSection":
@@ -211,6 +214,33 @@ class DutSection(Strict):
         return value
 
 
+class EStop(Strict):
+    at: float = Field(ge=0.0, description="when the operator presses the e-stop [s]")
+    release: float | None = Field(None, description="when it is released [s] (none: held to the end of the run)")
+
+    @model_validator(mode="after")
+    def _released_after(self) -> "EStop":
+        if self.release is not None and not self.release > self.at:
+            raise ValueError(f"release {self.release} must come after at {self.at}")
+        return self
+
+
+class SafetySection(Strict):
+    """What the rig's safety functions do in this plan (the limits themselves belong to the robot description)."""
+
+    on_watchdog: Literal["end", "continue"] = Field(
+        "end", description="when the heartbeat watchdog trips: end the run there, or go on with the plant in its "
+                           "safe state until the DUT's heartbeats return")
+    estop: list[EStop] = Field(default_factory=list, description="the operator's e-stops: [{at, release}, ...]")
+
+    @model_validator(mode="after")
+    def _one_at_a_time(self) -> "SafetySection":
+        for i, (first, second) in enumerate(zip(self.estop, self.estop[1:])):
+            if first.release is None or second.at < first.release:
+                raise ValueError(f"estop[{i + 1}] (at {second.at}) starts before estop[{i}] is released")
+        return self
+
+
 class GoldenSection(Strict):
     trace: str = Field(description="golden file, e.g. fixtures/golden/<plan>.parquet")
     signals: list[str] = Field(min_length=1)
@@ -237,6 +267,7 @@ class Plan(Strict):
     obstacle: list[Obstacle] = Field(default_factory=list)
     fault: list[Fault] = Field(default_factory=list)
     dut: DutSection = Field(default_factory=DutSection)
+    safety: SafetySection = Field(default_factory=SafetySection)
     golden: GoldenSection | None = None
     expect: list[Expectation] = Field(default_factory=list)
 

@@ -1,0 +1,1 @@
+"""The acceptance evidence pack: the requirements matrix over a set of runs, the signed-off zip and its manifest."""

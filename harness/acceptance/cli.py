@@ -1,0 +1,122 @@
+"""`harness acceptance PLAN… --dut … --bus … --out pack.zip`: run plans in real time against the controller under
+test and write the evidence pack (harness.acceptance.pack); `harness acceptance verify PACK.zip` checks one. Exit
+codes as `harness run`'s: 0 every plan passed, 1 one failed, 2 bad input, 3 a run ended in error or was stopped."""
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import shlex
+import socket
+import sys
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from harness.interrupts import INTERRUPTS
+
+PROG = "harness acceptance"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("plans", nargs="+", metavar="PLAN",
+                        help="acceptance plans (test_plans/acceptance/), or `verify PACK.zip` to check a pack")
+    parser.add_argument("--out", default="acceptance.zip", metavar="PACK.zip",
+                        help="the evidence pack to write (default ./acceptance.zip)")
+    parser.add_argument("--bus", default="lockstep", metavar="SPEC",
+                        help="hub[:HOST:PORT], socketcan:can0, slcan:/dev/ttyACM0, pcan:PCAN_USBBUS1, … (default: "
+                             "the in-process bus, with the plan's own DUT node)")
+    parser.add_argument("--dut", choices=["external"], default=None,
+                        help="the controller under test is another process or a real controller on --bus")
+    parser.add_argument("--runs", default=None, metavar="DIR",
+                        help="keep the run folders here (default: a temporary folder, removed once packed)")
+    parser.add_argument("--heartbeat-timeout", type=float, default=30.0, metavar="S",
+                        help="seconds to wait for the DUT to join each plan's run (default 30: a DUT process serving "
+                             "several runs announces itself again once a run has been quiet for its idle timeout)")
+    parser.add_argument("--cpu", type=int, default=None, metavar="N",
+                        help="pin the runs to CPU N (default: the last CPU they may use)")
+    parser.add_argument("--seed", type=int, default=None, help="override every plan's seed")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.plans[0] == "verify":
+        return _verify(args)
+    with INTERRUPTS.installed() as interrupts:
+        return _accept(args, interrupts)
+
+
+def _verify(args: argparse.Namespace) -> int:
+    from harness.acceptance.verify_cli import main_verify
+
+    if len(args.plans) != 2:
+        print(f"{PROG} verify: give one pack: `{PROG} verify PACK.zip`", file=sys.stderr)
+        return 2
+    return main_verify(argparse.Namespace(pack=Path(args.plans[1])))
+
+
+def _accept(args: argparse.Namespace, interrupts) -> int:
+    from harness import run_cli
+
+    out = Path(args.out)
+    if out.suffix != ".zip" or out.is_dir():
+        print(f"{PROG}: --out {out}: the pack is a .zip file", file=sys.stderr)
+        return 2
+    args.log_format, args.reference_path, args.realtime = "blf", False, True
+    try:
+        options = run_cli._options(args)
+    except run_cli.BAD_INPUT as error:
+        print(f"{PROG}: {error}", file=sys.stderr)
+        return 2
+    with _run_folder(args.runs, out) as runs:
+        options = replace(options, out_dir=str(runs))
+        code, results = run_cli.run_plans(args, options, interrupts, runs, prog=PROG)
+        if not results:
+            return code
+        from harness.acceptance.pack import write_pack
+
+        with interrupts.shielded():
+            write_pack([runs / result.plan for result in results], out, _provenance(args, results))
+        print(f"{PROG}: wrote {out} ({len(results)} plan{'s' if len(results) > 1 else ''}); check it with "
+              f"`{PROG} verify {out}`")
+        return code
+
+
+class _run_folder:
+    """The runs' folder: the user's (kept), or a temporary one beside the pack (removed after)."""
+
+    def __init__(self, keep: str | None, pack: Path):
+        self.keep, self.pack = keep, pack
+        self._temporary: tempfile.TemporaryDirectory | None = None
+
+    def __enter__(self) -> Path:
+        if self.keep is not None:
+            Path(self.keep).mkdir(parents=True, exist_ok=True)
+            return Path(self.keep)
+        self.pack.parent.mkdir(parents=True, exist_ok=True)
+        self._temporary = tempfile.TemporaryDirectory(prefix=".acceptance-", dir=self.pack.parent)
+        return Path(self._temporary.name)
+
+    def __exit__(self, *exc) -> None:
+        if self._temporary is not None:
+            self._temporary.cleanup()
+
+
+def _provenance(args: argparse.Namespace, results: list) -> dict[str, Any]:
+    """Who ran what where: the command, the commit, the host, the bus and DUT, and each plan's real-time settings
+    and DUT version (each plan's own provenance block — FMU and DBC hashes — the pack adds)."""
+    from harness.result import _git_commit
+
+    return {
+        "command": shlex.join(["harness", "acceptance", *sys.argv[2:]]) if sys.argv[1:2] == ["acceptance"]
+        else shlex.join(["harness", "acceptance", *args.plans]),
+        "written_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "git": _git_commit(),
+        "host": {"name": socket.gethostname(), "platform": platform.platform(), "machine": platform.machine(),
+                 "cpus": os.cpu_count(), "python": platform.python_version()},
+        "bus": args.bus, "dut": args.dut or "the plans' own nodes, in process",
+        "dut_versions": sorted({str(r.dut.get("version")) for r in results if r.dut.get("version")}),
+        "realtime": {r.plan: r.timing.get("realtime", {}) for r in results},
+    }

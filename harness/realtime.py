@@ -1,0 +1,67 @@
+"""Real-time pacing for acceptance runs: steps start on absolute deadlines from the monotonic clock (wait to just
+before the deadline, then spin) and every step's lateness is kept. The process's real-time settings (SCHED_FIFO,
+CPU affinity, locked memory, no collection pauses) are buscontract.rtprocess's, which a DUT process shares."""
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+
+SPIN_NS = 200_000                 # the last 200 µs before a deadline are spun: a sleep's wake-up is later than that
+LATENESS_BINS_US = (0, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000)
+
+
+class Pacer:
+    """Step n starts at start + n·h on the monotonic clock. `wait(n)` hands the time before the deadline to `idle`
+    (the rig receives frames there; None sleeps), spins the last SPIN_NS, and records how late step n started."""
+
+    def __init__(self, step_ns: int, steps: int, idle: Callable[[float], None] | None = None,
+                 clock: Callable[[], int] = time.monotonic_ns):
+        self.step_ns = step_ns
+        self.idle = idle or (lambda seconds: time.sleep(seconds))
+        self.clock = clock
+        self.lateness_ns = np.zeros(steps, dtype=np.int64)
+        self.start_ns = 0
+        self.steps = 0
+
+    def start(self) -> None:
+        self.start_ns = self.clock() + self.step_ns     # one step's grace: the first deadline is not already due
+
+    def elapsed_ns(self) -> int:
+        """Time since step 0's deadline: the run's clock (negative before it)."""
+        return self.clock() - self.start_ns
+
+    def wait(self, n: int) -> None:
+        deadline = self.start_ns + n * self.step_ns
+        clock = self.clock
+        while (remaining := deadline - clock()) > SPIN_NS:
+            self.idle((remaining - SPIN_NS) / 1e9)
+        while clock() < deadline:
+            pass
+        self.lateness_ns[n] = clock() - deadline
+        self.steps = n + 1
+
+
+def lateness_summary(lateness_ns: np.ndarray, step_ns: int) -> dict[str, Any]:
+    """p50, p99, max [s], the steps later than one step, and the histogram (µs bins) of a run's step lateness."""
+    if not len(lateness_ns):
+        return {}
+    seconds = lateness_ns / 1e9
+    late = int(np.count_nonzero(lateness_ns > step_ns))
+    counts, _ = np.histogram(lateness_ns / 1e3, bins=[*LATENESS_BINS_US, np.inf])
+    return {"lateness_p50": float(np.percentile(seconds, 50)), "lateness_p99": float(np.percentile(seconds, 99)),
+            "lateness_max": float(seconds.max()), "late_steps": late,
+            "late_step_fraction": late / len(lateness_ns),
+            "lateness_histogram_us": {f"{low}-{high}" if high != np.inf else f">{low}": int(count) for low, high, count
+                                      in zip(LATENESS_BINS_US, [*LATENESS_BINS_US[1:], np.inf], counts)}}
+
+
+def bare_loop_lateness(step_ns: int, steps: int) -> np.ndarray:
+    """The yardstick: the same sleep-and-spin pacing with no work in the step (bench/bench_realtime.py)."""
+    pacer = Pacer(step_ns, steps)
+    pacer.start()
+    for n in range(steps):
+        pacer.wait(n)
+    return pacer.lateness_ns
