@@ -42,6 +42,13 @@ class RealtimeProcess:
         self._saved: dict[str, Any] = {}
 
     def __enter__(self) -> RealtimeSettings:
+        try:
+            return self._ask()
+        except BaseException:        # a signal half-way: give back what was already taken
+            self.__exit__(None, None, None)
+            raise
+
+    def _ask(self) -> RealtimeSettings:
         self._fifo()
         if self.cpu is not None:
             self._pin()

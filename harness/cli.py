@@ -79,6 +79,15 @@ def _add_sweep(subparsers) -> None:
     parser.set_defaults(handler=sweep.main)
 
 
+def _add_replay(subparsers) -> None:
+    from harness import replay
+
+    parser = subparsers.add_parser("replay", help="replay a run's CAN log in lockstep against its DUT node and "
+                                                  "show where the DUT decided otherwise")
+    replay.add_arguments(parser)
+    parser.set_defaults(handler=replay.main)
+
+
 def _add_acceptance(subparsers) -> None:
     from harness.acceptance import cli as acceptance_cli
 
@@ -88,7 +97,7 @@ def _add_acceptance(subparsers) -> None:
     parser.set_defaults(handler=acceptance_cli.main, takes_interrupts=True)
 
 
-COMMANDS: tuple[Callable, ...] = (_add_fmus, _add_bus, _add_plans, _add_campaign, _add_sweep, _add_acceptance)
+COMMANDS: tuple[Callable, ...] = (_add_fmus, _add_bus, _add_plans, _add_campaign, _add_sweep, _add_replay, _add_acceptance)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -19,6 +19,9 @@ DETECTOR_METRICS = {
 SEPARATION_METRICS = {"separation": "1"}                  # for detectors whose output the diag channel carries
 FORCE_METRICS = {"force_error": "N"}              # for detectors whose events carry a force estimate
 DIRECTION_METRICS = {"direction_error": "rad"}    # for detectors whose events carry a direction
+GAUGE_DETECTOR_METRICS = {"gauge_error": "N"}     # force-estimating detectors against the plan's force gauge
+GAUGE_METRICS = {"gauge.taps": "1", "gauge.tap_force_mean": "N", "gauge.tap_force_min": "N",
+                 "gauge.tap_force_max": "N"}
 SURFACE_GOAL = "surface_follow"   # the operator goal whose `force` parameter is a contact-force setpoint [N]
 _DETECTOR_METRIC = re.compile(r"^(?P<detector>[a-z_0-9]+)\.(?P<quantity>[a-z_0-9]+)$")
 
@@ -37,6 +40,8 @@ class MetricSources:
     diag_detectors: tuple[str, ...] = ()  # detectors whose per-sample output the contract's diag channel carries
     goal: str = ""                        # the operator's goal (the plan's [operator] goal)
     realtime: bool = False                # steps paced by the wall clock (the plan's mode)
+    instruments: tuple[str, ...] = ()     # the kinds of the plan's instruments
+    watchdog: bool = False                # the robot description has a heartbeat watchdog
 
 
 Producer = Callable[[MetricSources], dict[str, str]]
@@ -96,7 +101,7 @@ def _safety(sources: MetricSources) -> dict[str, str]:
     out = {name: "1" for name in ("safety.command_timeouts", "bus.rejected_commands", "safety.limit_violations",
                                   "safety.interlock_trips", "safety.estops", "safety.commands_blocked")}
     out["safety.safe_state_time"] = "s"
-    if sources.has_dut:
+    if sources.has_dut and sources.watchdog:
         out["safety.watchdog_trips"] = "1"
     return out
 
@@ -157,6 +162,18 @@ def _interaction(sources: MetricSources) -> dict[str, str]:
     return out
 
 
+@producer("force_gauge")
+def _force_gauge(sources: MetricSources) -> dict[str, str]:
+    """The plan's force gauge: its force in each tap, and each force-estimating detector against it (paper 1
+    §IV-E's load-cell comparison; harness.instruments.gauge_metrics)."""
+    if "force_gauge" not in sources.instruments:
+        return {}
+    out = dict(GAUGE_METRICS)
+    if sources.has_dut:
+        out.update({f"{d}.{q}": unit for d in sources.traits.force for q, unit in GAUGE_DETECTOR_METRICS.items()})
+    return out
+
+
 @producer("golden")
 def _golden(sources: MetricSources) -> dict[str, str]:
     return {"golden.max_deviation": "1"} if sources.has_golden else {}
@@ -178,7 +195,8 @@ def metric_unit(name: str) -> str | None:
             return unit
     match = _DETECTOR_METRIC.match(name)
     if match:
-        return {**DETECTOR_METRICS, **FORCE_METRICS, **DIRECTION_METRICS, **SEPARATION_METRICS}.get(match["quantity"])
+        return {**DETECTOR_METRICS, **FORCE_METRICS, **DIRECTION_METRICS, **SEPARATION_METRICS,
+                **GAUGE_DETECTOR_METRICS}.get(match["quantity"])
     return None
 
 
@@ -188,9 +206,11 @@ def metric_sources(plan, robot, has_dut: bool, has_actuators: bool) -> MetricSou
     return MetricSources(tuple(detector_ids(robot.contract)), detector_traits(robot.contract),
                          frozenset(m.name for m in load_database(robot.contract).messages), has_dut,
                          plan.golden is not None, bool(plan.obstacle), has_actuators,
-                         tuple(diag_signals(robot.contract)), plan.operator.goal, plan.plan.mode == "realtime")
+                         tuple(diag_signals(robot.contract)), plan.operator.goal, plan.plan.mode == "realtime",
+                         tuple(entry.kind for entry in plan.instrument), robot.safety.watchdog_cycles > 0)
 
 
 _EVERYTHING = MetricSources((), DetectorTraits(), frozenset({"ObstacleMapEntry", "SensorFrameStatus", FORCE_REPORT,
                                                              LOCATION_REPORT, STIFFNESS_REPORT}), True, True,
-                            True, True, goal=SURFACE_GOAL, realtime=True)
+                            True, True, goal=SURFACE_GOAL, realtime=True, instruments=("force_gauge",),
+                            watchdog=True)

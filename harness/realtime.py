@@ -15,7 +15,9 @@ LATENESS_BINS_US = (0, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000)
 
 class Pacer:
     """Step n starts at start + n·h on the monotonic clock. `wait(n)` hands the time before the deadline to `idle`
-    (the rig receives frames there; None sleeps), spins the last SPIN_NS, and records how late step n started."""
+    (the rig receives frames there; None sleeps), spins the last SPIN_NS, and records how late step n started. A
+    step that starts more than a step late moves every later deadline back by the whole steps it lost
+    (`dropped_deadlines`), so a stall is followed by steps at the rate again, not by a burst of them."""
 
     def __init__(self, step_ns: int, steps: int, idle: Callable[[float], None] | None = None,
                  clock: Callable[[], int] = time.monotonic_ns):
@@ -25,6 +27,7 @@ class Pacer:
         self.lateness_ns = np.zeros(steps, dtype=np.int64)
         self.start_ns = 0
         self.steps = 0
+        self.dropped_deadlines = 0        # whole steps the deadlines moved back after stalls
 
     def start(self) -> None:
         self.start_ns = self.clock() + self.step_ns     # one step's grace: the first deadline is not already due
@@ -34,13 +37,16 @@ class Pacer:
         return self.clock() - self.start_ns
 
     def wait(self, n: int) -> None:
-        deadline = self.start_ns + n * self.step_ns
+        deadline = self.start_ns + (n + self.dropped_deadlines) * self.step_ns
         clock = self.clock
         while (remaining := deadline - clock()) > SPIN_NS:
             self.idle((remaining - SPIN_NS) / 1e9)
         while clock() < deadline:
             pass
-        self.lateness_ns[n] = clock() - deadline
+        lateness = clock() - deadline
+        self.lateness_ns[n] = lateness
+        if lateness > self.step_ns:
+            self.dropped_deadlines += lateness // self.step_ns
         self.steps = n + 1
 
 

@@ -27,6 +27,7 @@ from harness.scoring import score_all
 from harness.traces import diag_message_signals
 from harness.truth import truth_episodes
 
+WATCHDOG_TRIPS = "safety.watchdog_trips"    # a plan that judges it expects its run may end at a trip
 VERSIONED = ("fmpy", "python-can", "cantools", "numpy", "pydantic", "pyarrow")
 
 
@@ -128,7 +129,20 @@ def compute_metrics(loaded: LoadedPlan, record) -> tuple[dict[str, float], list[
         metrics["map.entries"] = float(len(record.map_entries))
     if record.traces:
         metrics.update(_estimate_metrics(loaded, record, episodes))
+        metrics.update(_gauge_metrics(loaded, record, episodes, events))
     return metrics, events
+
+
+def _gauge_metrics(loaded: LoadedPlan, record, episodes, events) -> dict[str, float]:
+    """The plan's force gauge against the taps and the DUT's force estimates (harness.instruments.gauge_metrics)."""
+    gauge = next((entry for entry in loaded.plan.instrument if entry.kind == "force_gauge"), None)
+    if gauge is None or f"instrument.{gauge.name}" not in record.traces:
+        return {}
+    from harness.instruments.gauge_metrics import gauge_metrics
+
+    detectors = [d for d in _scored_detectors(loaded, record) if d in detector_traits(loaded.robot.contract).force]
+    return gauge_metrics(record.traces, gauge.name, gauge.rate, episodes, events, loaded.plan.plan.window,
+                         detectors)
 
 
 def _estimate_metrics(loaded: LoadedPlan, record, episodes) -> dict[str, float]:
@@ -219,6 +233,10 @@ def _verdict(record, measurements: list[Measurement], comparison) -> tuple[str, 
         return "error", comparison.describe()
     failed = [m for m in measurements if m.judged and not m.passed]
     ended = [f"ended early: {record.ended}"] if getattr(record, "ended", None) else []
+    if ended and not any(m.judged and m.name == WATCHDOG_TRIPS for m in measurements):
+        # the plan did not expect the trip: what it judged covers only the steps before it
+        return "fail", "; ".join([ended[0] + " (the plan expects no watchdog trip)"] +
+                                 [m.describe() for m in failed])
     if not failed:
         return "pass", "; ".join(ended)
     reasons = [comparison.describe() if m.name == "golden.max_deviation" and comparison else m.describe()

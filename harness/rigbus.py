@@ -219,8 +219,10 @@ class ExternalRig:
         if message.arbitration_id == self.convention.heartbeat.frame_id:
             heartbeat = self.convention.decode_heartbeat(bytes(message.data))
             if heartbeat.ready:   # a not-ready heartbeat is the DUT's announcement: it closes no step
-                # in real time an echo may come after the next SYNC went out, so only lockstep can tell a second DUT
-                if heartbeat.sync_counter != self._awaited and not self.paced:
+                # in real time an echo may come after the next SYNC went out: only an echo repeated at once is a
+                # second DUT's there; lockstep knows the one counter it waits for
+                repeated = heartbeat.sync_counter == self.last_heartbeat
+                if repeated or (heartbeat.sync_counter != self._awaited and not self.paced):
                     # one DUT echoes each SYNC once, before the rig sends the next: this echo is a second DUT's
                     counter = heartbeat.sync_counter
                     raise DutConflict(self._conflict(

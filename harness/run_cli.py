@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import re
 import stat
 import sys
@@ -58,6 +59,10 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _options(args: argparse.Namespace) -> RunOptions:
     spec = parse_bus_spec(args.bus)
+    cpu = getattr(args, "cpu", None)
+    if cpu is not None and cpu not in os.sched_getaffinity(0):
+        raise ValueError(f"--cpu {cpu}: not a CPU this process may run on "
+                         f"({', '.join(map(str, sorted(os.sched_getaffinity(0))))})")
     if args.dut == "external" and spec.kind == "lockstep":
         raise ValueError("--dut external needs a bus another process can join: --bus hub (or a real interface)")
     return RunOptions(bus=args.bus, seed=args.seed, dut=args.dut, out_dir=args.out,
@@ -99,6 +104,7 @@ def run_plans(args: argparse.Namespace, options: RunOptions, interrupts, out: Pa
             for path in args.plans:
                 loaded.append(load_plan(path))
                 check_runnable(loaded[-1], options)     # refused before any plan runs, not half-way
+                _check_unique_name(loaded)
     except BAD_INPUT as error:
         print(f"{prog}: {error}", file=sys.stderr)
         return 2, []
@@ -130,6 +136,15 @@ def run_plans(args: argparse.Namespace, options: RunOptions, interrupts, out: Pa
                 print(f"{prog}: interrupted: {left} plan{'s' if left > 1 else ''} not run", file=sys.stderr)
                 worst = EXIT["error"]
         return worst, results
+
+
+def _check_unique_name(loaded: list[LoadedPlan]) -> None:
+    """Each plan writes out/<plan.name>/: two plans of one name would overwrite each other's outputs."""
+    newest = loaded[-1]
+    for earlier in loaded[:-1]:
+        if earlier.plan.plan.name == newest.plan.plan.name:
+            raise ValueError(f"{newest.path}: plan.name: {newest.plan.plan.name!r} is also the name of "
+                             f"{earlier.path}: their outputs would share one folder")
 
 
 def _announce_external_dut(loaded: LoadedPlan, options: RunOptions) -> None:

@@ -30,6 +30,7 @@ from harness.bus.plant_nodes import ActuatorReceiver, SensorPublisher
 from harness.bus.recorder import Recorder
 from harness.dut_loader import DutLoadError, load_dut_class
 from harness.environment import Environment
+from harness.instruments.channel import InstrumentError
 from harness.interrupts import INTERRUPTS
 from harness.operator import OperatorNode
 from harness.plan.schema import Plan
@@ -165,6 +166,7 @@ class Run:
         self.traces: TraceRecorder | None = None
         self.plant_side: PythonPlantSide | CompiledPlantSide | None = None
         self.plant_side_reason = "the run ended before its plant side was built"
+        self.instruments: list = []          # harness.instruments.channel: read beside the bus
 
     def _run_name(self) -> str:
         return self.plan.plan.name + ("-baseline" if self.options.baseline else "")
@@ -188,11 +190,19 @@ class Run:
         self.sensor_sources = [self.binding.output_index[source] for source in self.sensors.sources]
         self.env_sources = [self.binding.output_index[n] for n in self.environment.reaction_names]
         self.measured = [0.0] * len(self.sensor_sources)
+        self._build_instruments()
         # the traces exist before the bus and its log: a run stopped while the bus is built still writes both
         self.traces = TraceRecorder(self.n_steps + 1, outputs, self.sensors.channels, diag_message_signals(self.contract))
         self._build_bus(parameters)
         for observer in self.observers:
             getattr(observer, "built", _ignore)(self)
+
+    def _build_instruments(self) -> None:
+        if self.plan.instrument:
+            from harness.instruments.channel import build_instruments
+
+            self.instruments = build_instruments(self.plan.instrument, self.robot, self.binding.output_index,
+                                                 self.seed)
 
     def _mode_parameters(self) -> list[str]:
         """The plant parameters that pick the active command messages (the mapping's `when` keys)."""
@@ -309,8 +319,8 @@ class Run:
                 ended = str(trip)
             except FMUError as failure:
                 error = str(failure)
-            except (BusLost, DutConflict, BusOpenError) as failure:   # the hub gone, two DUTs, no hub
-                error = str(failure)
+            except (BusLost, DutConflict, BusOpenError, InstrumentError) as failure:   # the hub gone, two DUTs,
+                error = str(failure)                                                   # no hub, a mute gauge
             except DutTimeout as failure:
                 error = f"DUT timeout: {failure}"
             except DutError as failure:
@@ -354,6 +364,8 @@ class Run:
             self.realtime_settings = settings
             pacer.start()
             self.rig.pace(pacer.elapsed_ns)
+            for instrument in self.instruments:
+                instrument.start(pacer.elapsed_ns)
             for n in range(self.n_steps):
                 pacer.wait(n)
                 t0 = time.perf_counter()
@@ -382,6 +394,8 @@ class Run:
         rig.wait_for_heartbeat(sync_counter, t_ns + self.phase_ns)
         self._observe(t_ns)
         self.supervisor.step(t_ns, self.operator.estopped)
+        for instrument in self.instruments:
+            instrument.step(t_ns, outputs)
         self._record_row(n, t_ns, diag=True)
         self.environment.write_inputs(t_ns / NS_PER_S, self.binding.inputs)
         self.binding.step(t_ns / NS_PER_S, self.h_ns / NS_PER_S)
@@ -394,7 +408,8 @@ class Run:
         main, diag = self.rig.observed_frames()
         # Which DUT step sent what is observed now: on the lockstep bus the DUT's frames of step n are delivered
         # when the bus advances into step n + 1; an external DUT's arrive before its heartbeat of this step.
-        self.events.sent_ns = t_ns if self.rig.external else max(0, t_ns - self.h_ns)
+        # In real time nobody waits: what arrived while the rig idled before this step answers the SYNC before it.
+        self.events.sent_ns = t_ns if self.rig.external and not self.realtime else max(0, t_ns - self.h_ns)
         for arbitration_id, flags, data in main:
             if not flags & ERROR:
                 if arbitration_id == self._heartbeat_id:
@@ -424,7 +439,7 @@ class Run:
 
     def _close(self) -> None:
         """Close whatever the build got to make (a run can fail half-built): bus, log, plant."""
-        for resource in (self.rig, self.recorder, self.plant):
+        for resource in (*self.instruments, self.rig, self.recorder, self.plant):
             if resource is not None:
                 resource.close()
 
@@ -434,6 +449,10 @@ class Run:
         if self.plant_side is not None:
             self.traces.note_rows(self.plant_side.rows)
         traces = self.traces.columns() if self.traces is not None else {}
+        if traces and self.instruments:
+            from harness.instruments.channel import trace_columns
+
+            traces.update(trace_columns(self.instruments, len(traces["time"]), self.h_ns))
         steps_done = int(np.count_nonzero(step_times))
         simulated = steps_done * self.h_ns / NS_PER_S
         timing = {"wall_time": wall, "simulated_time": simulated,
@@ -469,9 +488,14 @@ class Run:
             return {}
         from harness.realtime import lateness_summary
 
-        pacing = lateness_summary(self.pacer.lateness_ns[:self.pacer.steps], self.h_ns)
+        pacing = {**lateness_summary(self.pacer.lateness_ns[:self.pacer.steps], self.h_ns),
+                  "dropped_deadlines": self.pacer.dropped_deadlines}
         answers = self._answers().summary() if self.dut_mode != "none" else {}
-        timing.update(mode="realtime", realtime=self.realtime_settings.as_dict(), **pacing, **answers)
+        settings = self.realtime_settings.as_dict() if self.realtime_settings is not None else {}
+        source = ("the wire (frames as stamped on arrival)" if self.rig is not None and self.rig.external else
+                  "the in-process bus's timing model (virtual time)")
+        timing.update(mode="realtime", realtime=settings, **pacing, **answers,
+                      **({"sync_command_latency_from": source} if answers else {}))
         figures = {**pacing, **answers}
         return {f"timing.{name}": float(value) for name, value in figures.items()
                 if name in ("lateness_p50", "lateness_p99", "lateness_max", "late_steps", "late_step_fraction",

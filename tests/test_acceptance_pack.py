@@ -265,3 +265,14 @@ def test_the_cli_exits_0_1_2(tmp_path, packed, capsys):
     assert out == "" and err == f"harness acceptance verify: {not_zip}: not a zip file\n"
     assert verify(tmp_path / "nowhere.zip") == 2
     assert capsys.readouterr().err == f"harness acceptance verify: {tmp_path / 'nowhere.zip'}: no such file\n"
+
+
+def test_acceptance_refuses_a_runs_folder_that_holds_files_before_running(tmp_path, capsys):
+    from harness.cli import main as harness
+
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    (runs / "stale.blf").write_bytes(b"old")
+    plan = str(Path(__file__).resolve().parents[1] / "test_plans" / "acceptance" / "tendril-estop.toml")
+    assert harness(["acceptance", plan, "--runs", str(runs), "--out", str(tmp_path / "pack.zip")]) == 2
+    assert "--runs" in capsys.readouterr().err and not (tmp_path / "pack.zip").exists()

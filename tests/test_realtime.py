@@ -58,6 +58,22 @@ def test_the_pacer_waits_for_each_absolute_deadline_and_records_how_late_each_st
     assert SPIN_NS < MS
 
 
+def test_after_a_stall_the_pacer_drops_the_lost_deadlines_instead_of_bursting():
+    clock = FakeClock()
+    pacer = Pacer(MS, 6, idle=clock.idle, clock=clock)
+    pacer.start()
+    pacer.wait(0)
+    clock.now += 10_500_000                   # step 0 took 10.5 ms
+    starts = []
+    for n in range(1, 6):
+        pacer.wait(n)
+        starts.append(clock.now)
+    assert pacer.dropped_deadlines == 9 and pacer.lateness_ns[1] > 9 * MS
+    # step 2 waits for the next deadline on the old grid, and from there the steps come at the rate again
+    assert all(later - earlier >= MS - 2_000 for earlier, later in zip(starts[1:], starts[2:]))
+    assert (starts[1] - pacer.start_ns) % MS <= 2_000
+
+
 def test_the_lateness_summary_counts_steps_later_than_one_step():
     lateness = np.array([0, 1_000, 2_000, 3_000, 1_500_000, 40_000] * 100, dtype=np.int64)
     summary = lateness_summary(lateness, MS)
@@ -107,7 +123,7 @@ def test_a_realtime_run_reports_its_pacing_and_the_settings_it_got(tmp_path):
     timing = record.timing
     assert timing["mode"] == "realtime" and set(timing["realtime"]) >= {"sched_fifo", "affinity", "memory_locked"}
     for name in ("sched_fifo", "memory_locked"):     # each either held or says why the machine refused it
-        assert timing["realtime"][name] or name in timing["realtime"]["refused"]
+        assert bool(timing["realtime"][name]) != bool(timing["realtime"]["refused"].get(name))
     assert sum(timing["lateness_histogram_us"].values()) == 1500
     assert set(record.timing_metrics) >= {"timing.lateness_p99", "timing.late_steps", "timing.late_step_fraction",
                                           "timing.sync_command_latency_p99"}
@@ -200,10 +216,14 @@ def test_an_acceptance_run_against_a_dut_process_writes_a_pack_that_verifies(tmp
             result = json.loads(archive.read("runs/hub-acceptance/result.json"))
             provenance = json.loads(archive.read("provenance.json"))
             requirements = json.loads(archive.read("requirements.json"))
+            replay = json.loads(archive.read("runs/hub-acceptance/replay.json"))
+            index = archive.read("index.html").decode()
         measured = {m["name"]: m["value"] for m in result["measurements"]}
         assert measured["timing.sync_command_latency_p50"] > 0 and result["timing"]["answered_steps"] > 1500
         assert result["dut"]["version"] and provenance["dut_versions"] == [result["dut"]["version"]]
         assert {r["requirement"] for r in requirements["requirements"]} == {"REQ-SAF-02", "REQ-SAF-04"}
+        # the log replayed in lockstep against the same node: every step, every answered command compared
+        assert replay["steps"] == 2000 and replay["command_steps"] >= 1990 and "Real time against lockstep" in index
         assert dut.wait(timeout=30) == 0, dut.stderr.read()
     finally:
         for process in (dut, hub):

@@ -67,3 +67,14 @@ def test_golden_update_of_a_copied_plan_writes_beside_the_copy(tmp_path, capsys)
     assert hashlib.sha256(fixture.read_bytes()).hexdigest() == before       # the project's fixture is untouched
     result = run_plan(load_plan(copy), RunOptions())
     assert result.verdict == "pass" and result.golden["path"] == str(written), result.reason
+
+
+def test_two_plans_of_one_name_and_a_cpu_the_process_cannot_use_are_refused_before_any_run(tmp_path, capsys):
+    from harness.cli import main
+
+    plan = str(ROOT / "test_plans" / "tendril" / "static-taps.toml")
+    assert main(["run", plan, plan, "--out", str(tmp_path)]) == 2
+    assert "plan.name: 'tendril-static-taps' is also the name of" in capsys.readouterr().err
+    assert main(["run", plan, "--realtime", "--cpu", "4096", "--out", str(tmp_path)]) == 2
+    assert "--cpu 4096: not a CPU this process may run on" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())

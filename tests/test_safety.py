@@ -194,3 +194,23 @@ def test_plan_errors_name_the_safety_key():
         load_plan_data({**base, "safety": {"on_watchdog": "panic"}}, "p.toml")
     with pytest.raises(PlanError, match=r"expect\[0\]\.metric: 'timing\.lateness_p99'.*real-time plan"):
         load_plan_data({**base, "expect": [{"metric": "timing.lateness_p99", "op": "<", "value": 1e-3}]}, "p.toml")
+
+
+def test_a_run_the_watchdog_ended_fails_when_its_plan_does_not_expect_the_trip():
+    from harness.result import build_result
+
+    data = {"plan": {"name": "safety", "plant": "tendril", "duration": 1.0, "seed": 4}, "operator": CIRCLE,
+            "dut": NODE, "fault": [{"message": "Heartbeat", "kind": "silence", "start": 0.4}],
+            "expect": [{"metric": "mo.false_alarms", "op": "==", "value": 0}]}
+    loaded = load_plan_data(data, "inline.toml")
+    result = build_result(loaded, RunOptions(), Run(loaded, RunOptions()).execute())
+    assert result.verdict == "fail" and "the plan expects no watchdog trip" in result.reason
+
+
+def test_without_a_watchdog_a_plan_cannot_expect_its_trips(tmp_path, monkeypatch):
+    description = (ROBOT_DIR / "tendril.toml").read_text().replace("watchdog_cycles = 5", "watchdog_cycles = 0")
+    (tmp_path / "tendril.toml").write_text(description.replace('"../', f'"{ROBOT_DIR.parent}/'))
+    monkeypatch.setenv("HARNESS_ROBOT_PATH", str(tmp_path))
+    with pytest.raises(PlanError, match=r"expect\[0\]\.metric: no producer computes 'safety\.watchdog_trips'"):
+        load_plan_data({"plan": {"name": "x", "plant": "tendril", "duration": 1.0}, "dut": NODE,
+                        "expect": [{"metric": "safety.watchdog_trips", "op": "==", "value": 0}]}, "p.toml")

@@ -39,6 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="pin the runs to CPU N (default: the last CPU they may use)")
     parser.add_argument("--seed", type=int, default=None, help="override every plan's seed")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-replay", action="store_true",
+                        help="do not replay each run's CAN log in lockstep against the plan's DUT node (the pack "
+                             "then shows no real-time/lockstep comparison)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -64,6 +67,10 @@ def _accept(args: argparse.Namespace, interrupts) -> int:
     if out.suffix != ".zip" or out.is_dir():
         print(f"{PROG}: --out {out}: the pack is a .zip file", file=sys.stderr)
         return 2
+    if args.runs is not None and Path(args.runs).exists() and any(Path(args.runs).iterdir()):
+        print(f"{PROG}: --runs {args.runs}: not empty (the pack takes every file of its run folders: give a new "
+              f"or empty folder)", file=sys.stderr)
+        return 2
     args.log_format, args.reference_path, args.realtime = "blf", False, True
     try:
         options = run_cli._options(args)
@@ -73,15 +80,42 @@ def _accept(args: argparse.Namespace, interrupts) -> int:
     with _run_folder(args.runs, out) as runs:
         options = replace(options, out_dir=str(runs))
         code, results = run_cli.run_plans(args, options, interrupts, runs, prog=PROG)
-        if not results:
+        stopped = any(result.reason == "interrupted" for result in results)
+        if len(results) < len(args.plans) or stopped:     # refused or interrupted: a partial pack is no evidence
+            if results:
+                kept = f"; the runs that ended are in {runs}" if args.runs is not None else ""
+                print(f"{PROG}: {len(results)} of {len(args.plans)} plans ran: no pack written{kept}",
+                      file=sys.stderr)
             return code
         from harness.acceptance.pack import write_pack
 
         with interrupts.shielded():
+            if not args.no_replay:
+                _replay(args.plans, results, runs)
             write_pack([runs / result.plan for result in results], out, _provenance(args, results))
         print(f"{PROG}: wrote {out} ({len(results)} plan{'s' if len(results) > 1 else ''}); check it with "
               f"`{PROG} verify {out}`")
         return code
+
+
+def _replay(paths: list[str], results: list, runs: Path) -> None:
+    """Each run's CAN log replayed in lockstep against the plan's DUT node (harness.replay), into replay.json; a
+    run that cannot be replayed says why on stderr and goes into the pack without one."""
+    from harness.plan.loader import load_plan
+    from harness.replay import ReplayError, replay_run, write_replay
+
+    for path, result in zip(paths, results):
+        if result.verdict == "error":
+            continue
+        loaded = load_plan(path)
+        try:
+            comparison = replay_run(runs / result.plan, loaded, round(loaded.plan.plan.dut_phase * 1e9))
+        except ReplayError as error:
+            print(f"{PROG}: no replay: {error}", file=sys.stderr)
+            continue
+        write_replay(runs / result.plan, comparison)
+        print(f"{PROG}: {result.plan} replayed in lockstep: {comparison.differences} difference"
+              f"{'' if comparison.differences == 1 else 's'} in {comparison.steps} steps", flush=True)
 
 
 class _run_folder:

@@ -147,12 +147,41 @@ def _index_html(runs: list[_Run], rows: list[RequirementRow], verdict: str, prov
              "<code>harness acceptance verify PACK.zip</code>.</p>",
              "<h2>Plans</h2>" + _plans_table(runs),
              "<h2>Requirements</h2>" + matrix_html(rows),
+             _replay_section(runs),
              "<h2>Provenance</h2>" + dict_table(provenance)]
     for plan, entry in plans.items():
         parts.append(f"<h3>{html.escape(plan)}</h3>" + dict_table(
             {**(entry["provenance"] or {}), "plan file": entry["plan_file"], "plan file sha256": entry["plan_sha256"]}))
     parts.append("</body></html>")
     return "\n".join(parts)
+
+
+REPLAY_FILE = "replay.json"         # harness.replay: the run's CAN log replayed in lockstep against its DUT
+
+
+def _replay_section(runs: list[_Run]) -> str:
+    """Where each DUT decided otherwise in real time than in lockstep on the same frames (harness.replay)."""
+    rows = []
+    for run in runs:
+        path = run.files.get(f"runs/{run.plan}/{REPLAY_FILE}")
+        if path is None:
+            continue
+        replay = json.loads(path.read_text())
+        events = [f"{html.escape(str(e['detector']))} at {e['t']:.3f} s ({where})"
+                  for where, key in (("real time only", "only_realtime"), ("lockstep only", "only_lockstep"))
+                  for e in replay.get(key, [])]
+        first = replay.get("first_differing_command_s")
+        rows.append(f"<tr><td>{html.escape(run.plan)}</td><td>{replay.get('steps')}</td>"
+                    f"<td>{replay.get('realtime_events')} / {replay.get('lockstep_events')}</td>"
+                    f"<td>{replay.get('command_steps_differing')} of {replay.get('command_steps')}"
+                    f"{'' if first is None else f' (first at {first:.3f} s)'}</td>"
+                    f"<td>{'; '.join(events[:20]) or 'none'}{' …' if len(events) > 20 else ''}</td></tr>")
+    if not rows:
+        return ""
+    return ("<h2>Real time against lockstep</h2><p>Each run's CAN log replayed in lockstep against the same DUT "
+            "node, built afresh: the steps where its commands, and the contact events it reported, differ.</p>"
+            "<table><tr><th>plan</th><th>steps</th><th>events (real time / lockstep)</th>"
+            "<th>commands differing</th><th>events in one only</th></tr>" + "".join(rows) + "</table>")
 
 
 def _plans_table(runs: list[_Run]) -> str:

@@ -199,6 +199,7 @@ def check_plan(plan: Plan, source: str, golden_must_exist: bool = True) -> tuple
     _check_golden(plan, source, variables, channels, robot, golden_must_exist, fail)
     _check_start_inputs(plan, variables, mapping, fmu.stem, fail)
     _check_safety(plan, robot, mapping, fail)
+    _check_instruments(plan, robot, fail)
     _check_plant(fmu, plan.plant.params, plan.plant.inputs, plan.plan.step, fail)
     _check_dut(plan, robot, fail)
     return robot, interface
@@ -213,6 +214,23 @@ def _check_safety(plan: Plan, robot: Robot, mapping, fail) -> None:
                                f"({', '.join(sorted(signals)) or 'none'})")
     if plan.safety.estop and "estop" not in goal_messages(robot.contract):
         fail("safety.estop", f"the {robot.name} bus contract has no e-stop goal to send")
+
+
+def _check_instruments(plan: Plan, robot: Robot, fail) -> None:
+    from harness.instruments.channel import INSTRUMENT_KINDS
+
+    names = set()
+    for i, entry in enumerate(plan.instrument):
+        if entry.kind not in INSTRUMENT_KINDS:
+            fail(f"instrument[{i}].kind", f"{entry.kind!r} is not an instrument kind ({', '.join(INSTRUMENT_KINDS)})")
+        if entry.name in names:
+            fail(f"instrument[{i}].name", f"{entry.name!r} names another instrument too")
+        names.add(entry.name)
+        if entry.site is not None and entry.site not in robot.sites:
+            fail(f"instrument[{i}].site", f"{entry.site!r} is not a contact site of the {robot.name} "
+                                          f"({', '.join(robot.sites)})")
+    if sum(entry.kind == "force_gauge" for entry in plan.instrument) > 1:
+        fail("instrument", "one force gauge a plan: its readings are what `gauge.*` measures")
 
 
 def _check_params(plan: Plan, variables: dict, fmu: str, fail) -> None:

@@ -241,6 +241,25 @@ class SafetySection(Strict):
         return self
 
 
+class InstrumentEntry(Strict):
+    """An instrument read beside the bus (harness.instruments.channel): its readings land in the traces as
+    `instrument.<name>` with their own timestamps."""
+
+    kind: str = Field(description="an instrument kind (harness.instruments.channel.INSTRUMENT_KINDS): force_gauge")
+    name: str = Field("gauge", pattern=r"^[a-z][a-z0-9_]*$", description="its trace column: instrument.<name>")
+    port: str = Field("emulated", min_length=1,
+                      description='"emulated" (the rig\'s own gauge on a pseudo-terminal, reading the plant\'s '
+                                  'truth force) or a serial port / pyserial URL of a real one, e.g. /dev/ttyUSB0')
+    rate: float = Field(1000.0, gt=0.0, le=1000.0, description="readings per second [Hz]")
+    site: str | None = Field(None, description="emulated: the contact site whose force it reads (default: the "
+                                               "robot's impact site)")
+    baudrate: int = Field(115200, gt=0)
+    resolution: float = Field(0.001, gt=0.0, description="emulated: the display's resolution [N]")
+    noise: float = Field(0.002, ge=0.0, description="emulated: the reading's noise, standard deviation [N]")
+    lag: float = Field(0.005, ge=0.0, description="emulated: the load cell's first-order time constant [s]")
+    range: float = Field(50.0, gt=0.0, description="emulated: full scale [N], readings saturate there")
+
+
 class GoldenSection(Strict):
     trace: str = Field(description="golden file, e.g. fixtures/golden/<plan>.parquet")
     signals: list[str] = Field(min_length=1)
@@ -268,6 +287,7 @@ class Plan(Strict):
     fault: list[Fault] = Field(default_factory=list)
     dut: DutSection = Field(default_factory=DutSection)
     safety: SafetySection = Field(default_factory=SafetySection)
+    instrument: list[InstrumentEntry] = Field(default_factory=list)
     golden: GoldenSection | None = None
     expect: list[Expectation] = Field(default_factory=list)
 
