@@ -11,8 +11,9 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterator
 
-FIFO_PRIORITY = 50                # mid-range: above ordinary work, below the kernel's own threads
-_MCL_CURRENT, _MCL_FUTURE = 1, 2
+FIFO_PRIORITY = 50                # a DUT process, the hub: mid-range, above ordinary work, below the kernel's threads
+RIG_PRIORITY = 60                 # the paced rig above them: on a shared CPU it preempts them at its deadline
+_MCL_CURRENT = 1
 PIN_LAST = -1                     # `cpu`: the last CPU the process may use, away from CPU 0's interrupts
 
 
@@ -94,7 +95,10 @@ class RealtimeProcess:
 
     def _lock_memory(self) -> None:
         libc = _libc()
-        if libc is None or libc.mlockall(_MCL_CURRENT | _MCL_FUTURE) != 0:
+        # What the process holds now, not what it allocates later (MCL_FUTURE): a Python process allocates as it
+        # goes, and each later arena would then be faulted in whole at once (the arm's DUT stalled 6 ms at its
+        # controller's first sample, and the watchdog tripped).
+        if libc is None or libc.mlockall(_MCL_CURRENT) != 0:
             errno = ctypes.get_errno() if libc is not None else 0
             self.settings.refused["memory_locked"] = os.strerror(errno) if errno else "no C library to call mlockall"
             return

@@ -88,6 +88,14 @@ def _add_replay(subparsers) -> None:
     parser.set_defaults(handler=replay.main)
 
 
+def _add_estop(subparsers) -> None:
+    from harness import operator_estop
+
+    parser = subparsers.add_parser("estop", help="press (or --release) the operator's e-stop of a running run")
+    operator_estop.add_arguments(parser)
+    parser.set_defaults(handler=operator_estop.main)
+
+
 def _add_acceptance(subparsers) -> None:
     from harness.acceptance import cli as acceptance_cli
 
@@ -97,7 +105,7 @@ def _add_acceptance(subparsers) -> None:
     parser.set_defaults(handler=acceptance_cli.main, takes_interrupts=True)
 
 
-COMMANDS: tuple[Callable, ...] = (_add_fmus, _add_bus, _add_plans, _add_campaign, _add_sweep, _add_replay, _add_acceptance)
+COMMANDS: tuple[Callable, ...] = (_add_fmus, _add_bus, _add_plans, _add_campaign, _add_sweep, _add_replay, _add_estop, _add_acceptance)
 
 
 def build_parser() -> argparse.ArgumentParser:

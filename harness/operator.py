@@ -15,7 +15,8 @@ NS_PER_S = 1_000_000_000
 
 
 class OperatorNode:
-    def __init__(self, bus: can.BusABC, contract: str, goal: OperatorSection, estops: list[EStop] = ()):
+    def __init__(self, bus: can.BusABC, contract: str, goal: OperatorSection, estops: list[EStop] = (),
+                 button=None):
         self.bus = bus
         self._send_frame, _ = frame_io(bus)
         self.goal = goal
@@ -33,7 +34,8 @@ class OperatorNode:
         self._stopped = False          # the e-stop goal: pressed for good
         self._estops = [(round(e.at * NS_PER_S), None if e.release is None else round(e.release * NS_PER_S))
                         for e in estops]
-        self.estopped = False          # the e-stop is pressed now (the goal's, or one of the plan's)
+        self.estopped = False          # the e-stop is pressed now (the goal's, one of the plan's, or the operator's)
+        self.button = button           # the operator's own (harness.operator_estop), or None
 
     def _frame_of(self, message: GoalMessage, goal: OperatorSection) -> bytes:
         return self._encode(message.goal, goal.parameters if message.goal == goal.goal else {})
@@ -54,7 +56,8 @@ class OperatorNode:
             self._sent_goal = True
             self._send_goal()
         pressed = self._stopped or any(at <= now_ns and (release is None or now_ns < release)
-                                       for at, release in self._estops)
+                                       for at, release in self._estops) or (self.button is not None and
+                                                                            self.button.pressed)
         edge, self.estopped = pressed != self.estopped, pressed
         if self._estop_cycle_ns and (edge or now_ns % self._estop_cycle_ns == 0):
             self._send("estop", self._senders["estop"].encode((int(pressed),)))

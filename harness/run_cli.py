@@ -116,6 +116,9 @@ def run_plans(args: argparse.Namespace, options: RunOptions, interrupts, out: Pa
         results = []
         for plan in loaded:
             _announce_external_dut(plan, options)
+            if options.realtime or plan.plan.plan.mode == "realtime":
+                print(f"{prog}: {plan.plan.plan.name} runs in real time; the operator's e-stop: `harness estop "
+                      f"{os.getpid()}` (release: --release)", file=sys.stderr, flush=True)
             try:
                 result = run_plan(plan, options)
             except BAD_INPUT as error:

@@ -33,6 +33,7 @@ from harness.environment import Environment
 from harness.instruments.channel import InstrumentError
 from harness.interrupts import INTERRUPTS
 from harness.operator import OperatorNode
+from harness.operator_estop import OperatorEStop
 from harness.plan.schema import Plan
 from harness.plant import FMUError, Plant, find_fmu
 from harness.plant_side import CompiledPlantSide, PythonPlantSide, plant_side_refusal
@@ -167,6 +168,7 @@ class Run:
         self.plant_side: PythonPlantSide | CompiledPlantSide | None = None
         self.plant_side_reason = "the run ended before its plant side was built"
         self.instruments: list = []          # harness.instruments.channel: read beside the bus
+        self.button = OperatorEStop()        # the operator's own e-stop (SIGUSR1 presses, SIGUSR2 releases)
 
     def _run_name(self) -> str:
         return self.plan.plan.name + ("-baseline" if self.options.baseline else "")
@@ -237,7 +239,8 @@ class Run:
         self.publisher = SensorPublisher(buses["plant"], self.mapping, self.sensors.channels, self.measured)
         self.receiver = ActuatorReceiver(buses["plant"], self.mapping, parameters, self.binding.input_names,
                                          self.binding.inputs, self.binding.output_names, self.binding.outputs)
-        self.operator = OperatorNode(buses["operator"], self.contract, self.plan.operator, self.plan.safety.estop)
+        self.operator = OperatorNode(buses["operator"], self.contract, self.plan.operator, self.plan.safety.estop,
+                                     self.button)
         self.supervisor = self._build_supervisor()
         self.sync_convention = SyncConvention.for_robot(self.contract)
         self._heartbeat_id = self.sync_convention.heartbeat.frame_id
@@ -310,7 +313,7 @@ class Run:
             step_times = np.zeros(self.n_steps)
             error = ended = None
             try:
-                with interrupts.interruptible():
+                with interrupts.interruptible(), self.button.armed():
                     self._build()
                     self._steps(step_times)
             except KeyboardInterrupt:
@@ -356,11 +359,11 @@ class Run:
     def _paced_steps(self, step_times: np.ndarray, bar) -> None:
         """Real time: step n starts at its deadline on the monotonic clock (harness.realtime); the rig receives
         while it waits and never waits for the DUT."""
-        from buscontract.rtprocess import PIN_LAST, RealtimeProcess
+        from buscontract.rtprocess import PIN_LAST, RIG_PRIORITY, RealtimeProcess
         from harness.realtime import Pacer
 
         self.pacer = pacer = Pacer(self.h_ns, self.n_steps, idle=self.rig.idle)
-        with RealtimeProcess(PIN_LAST if self.options.cpu is None else self.options.cpu) as settings:
+        with RealtimeProcess(PIN_LAST if self.options.cpu is None else self.options.cpu, RIG_PRIORITY) as settings:
             self.realtime_settings = settings
             pacer.start()
             self.rig.pace(pacer.elapsed_ns)
@@ -394,6 +397,7 @@ class Run:
         rig.wait_for_heartbeat(sync_counter, t_ns + self.phase_ns)
         self._observe(t_ns)
         self.supervisor.step(t_ns, self.operator.estopped)
+        self.receiver.excused = self.operator.estopped    # from the next step's command timeout on
         for instrument in self.instruments:
             instrument.step(t_ns, outputs)
         self._record_row(n, t_ns, diag=True)

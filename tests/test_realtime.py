@@ -230,3 +230,30 @@ def test_an_acceptance_run_against_a_dut_process_writes_a_pack_that_verifies(tmp
             if process.poll() is None:
                 process.kill()
                 process.wait()
+
+
+def test_the_same_plan_runs_in_real_time_through_an_slcan_adapter(tmp_path):
+    """The hub's SLCAN pty stands in for a USB adapter: the rig on `slcan:` (python-can's stock client, pyserial),
+    the DUT process on the hub; only --bus differs from a run on the hub."""
+    plan = tmp_path / "slcan.toml"
+    plan.write_text(ACCEPTANCE.replace('name = "hub-acceptance"', 'name = "slcan-acceptance"'))
+    hub = subprocess.Popen([sys.executable, "-m", "harness.cli", "bus", "hub", "--port", "0", "--slcan"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    port = int(hub.stdout.readline().rsplit(":", 1)[1])
+    pty = hub.stdout.readline().split(": ", 1)[1].strip()
+    dut = subprocess.Popen([sys.executable, "-m", "contact.continuum", "--bus", f"hub:127.0.0.1:{port}", "--preset",
+                            "tuned-moving", "--idle-timeout", "5", "--realtime"], stderr=subprocess.PIPE, text=True)
+    try:
+        ran = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(plan), "--dut", "external", "--bus",
+                              f"slcan:{pty}?bitrate=1000000", "--heartbeat-timeout", "30", "--out", str(tmp_path),
+                              "--no-progress"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+        result = json.loads((tmp_path / "slcan-acceptance" / "result.json").read_text())
+        assert ran.returncode in (0, 1), ran.stdout + ran.stderr          # judged, not an error
+        measured = {m["name"]: m["value"] for m in result["measurements"]}
+        assert measured["safety.estops"] == 1 and measured["safety.watchdog_trips"] >= 1
+        assert result["timing"]["answered_steps"] > 1500 and result["dut"]["version"]
+    finally:
+        for process in (dut, hub):
+            if process.poll() is None:
+                process.kill()
+                process.wait()

@@ -214,3 +214,26 @@ def test_without_a_watchdog_a_plan_cannot_expect_its_trips(tmp_path, monkeypatch
     with pytest.raises(PlanError, match=r"expect\[0\]\.metric: no producer computes 'safety\.watchdog_trips'"):
         load_plan_data({"plan": {"name": "x", "plant": "tendril", "duration": 1.0}, "dut": NODE,
                         "expect": [{"metric": "safety.watchdog_trips", "op": "==", "value": 0}]}, "p.toml")
+
+
+class Operator:
+    """Presses the operator's e-stop at step 400 and releases it at step 700, as `harness estop PID` does: a
+    signal to the running process."""
+
+    def stepped(self, run, n, t_ns):
+        import os
+        import signal
+
+        if n in (399, 699):
+            os.kill(os.getpid(), signal.SIGUSR1 if n == 399 else signal.SIGUSR2)
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_the_operators_own_estop_holds_the_plant_from_press_to_release(mode):
+    data = {"plan": {"name": "operator-estop", "plant": "tendril", "duration": 1.0, "seed": 4, "mode": mode},
+            "operator": CIRCLE, "dut": NODE}
+    inputs = Inputs()
+    record = Run(load_plan_data(data, "inline.toml"), RunOptions(), observers=(inputs, Operator())).execute()
+    motors = inputs.motors()
+    assert record.safety["safety.estops"] == 1 and record.safety["safety.safe_state_time"] == pytest.approx(0.3)
+    assert np.all(motors[400:700] == motors[400]) and np.any(motors[700:] != motors[400])

@@ -162,6 +162,7 @@ class ActuatorReceiver:
         self.rejected: Counter = Counter()   # (message, status) -> frames refused
         self.lost: Counter = Counter()       # message -> frames missing by the counter (not received at all)
         self.applied = 0                     # frames this Python decoded (the compiled receiver's deferred ones too)
+        self.excused = False                 # the rig's e-stop holds the plant: a DUT that stops commanding obeys it
         self._by_index = list(self._accepted.values())
 
     def _accept(self, codec: MessageCodec, message: MessageMapping, input_names: Sequence[str],
@@ -240,10 +241,12 @@ class ActuatorReceiver:
         self._decoded(self._by_index[index], data)
 
     def enter_safe_state(self, now_ns: int) -> None:
-        """No valid command for the timeout: hold the plant at its outputs (counted once per episode)."""
-        self.command_timeouts += 1
-        log.warning("t=%.6f s: no valid command for %d cycles: plant held in its safe state", now_ns / 1e9,
-                    self.timeout_ns // self.cycle_ns)
+        """No valid command for the timeout: hold the plant at its outputs (counted once per episode, unless the
+        rig's e-stop is pressed: the contract tells the DUT to stop commanding then)."""
+        if not self.excused:
+            self.command_timeouts += 1
+            log.warning("t=%.6f s: no valid command for %d cycles: plant held in its safe state", now_ns / 1e9,
+                        self.timeout_ns // self.cycle_ns)
         for target, value in self.safe_values():
             self.inputs[target] = value
 
