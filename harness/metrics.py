@@ -101,6 +101,7 @@ def _safety(sources: MetricSources) -> dict[str, str]:
     out = {name: "1" for name in ("safety.command_timeouts", "bus.rejected_commands", "safety.limit_violations",
                                   "safety.interlock_trips", "safety.estops", "safety.commands_blocked")}
     out["safety.safe_state_time"] = "s"
+    out["safety.silent_after_estop"] = "1"
     if sources.has_dut and sources.watchdog:
         out["safety.watchdog_trips"] = "1"
     return out

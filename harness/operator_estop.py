@@ -16,11 +16,14 @@ PRESS, RELEASE = signal.SIGUSR1, signal.SIGUSR2
 
 
 class OperatorEStop:
-    """The button: `pressed` is what the operator last did (False until a press)."""
+    """The button: `pressed` is what the operator last did (False until a press). One per process (BUTTON): a
+    press holds across a command's plans until it is released."""
 
     def __init__(self) -> None:
         self.pressed = False
         self.presses = 0
+        self._depth = 0
+        self._previous: dict = {}
 
     def _press(self, signum, frame) -> None:
         if not self.pressed:
@@ -32,16 +35,25 @@ class OperatorEStop:
 
     @contextmanager
     def armed(self) -> Iterator["OperatorEStop"]:
-        """Take SIGUSR1/SIGUSR2 for the block (nothing off the main thread), then give them back."""
+        """Take SIGUSR1/SIGUSR2 for the block (a no-op off the main thread, and inside an armed block: a command arms
+        it for all its plans, a run for its own steps), then give them back."""
         if threading.current_thread() is not threading.main_thread():
             yield self
             return
-        previous = {PRESS: signal.signal(PRESS, self._press), RELEASE: signal.signal(RELEASE, self._release)}
+        if self._depth == 0:
+            self._previous = {PRESS: signal.signal(PRESS, self._press),
+                              RELEASE: signal.signal(RELEASE, self._release)}
+        self._depth += 1
         try:
             yield self
         finally:
-            for signum, handler in previous.items():
-                signal.signal(signum, handler)
+            self._depth -= 1
+            if self._depth == 0:
+                for signum, handler in self._previous.items():
+                    signal.signal(signum, handler)
+
+
+BUTTON = OperatorEStop()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

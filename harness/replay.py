@@ -91,24 +91,36 @@ def _arbitration(message: can.Message) -> tuple[int, int]:
     return (message.arbitration_id >> 18, 1) if message.is_extended_id else (message.arbitration_id, 0)
 
 
-def logged_decisions(messages: list[can.Message], contract: str, command_ids: frozenset[int]) -> Decisions:
-    """What the DUT decided in the logged run: its events (their own times) and, per SYNC its heartbeat answered,
-    the first command it sent for it."""
+def logged_decisions(messages: list[can.Message], contract: str, command_ids: frozenset[int], order: str,
+                     phase_ns: int) -> Decisions:
+    """What the DUT decided in the logged run: its events (their own times) and its first command of each step,
+    keyed by the step's SYNC time. On the lockstep wire ("wire") a command belongs to the step whose DUT phase it
+    follows (stamps are virtual); in send order ("send") to the SYNC the next heartbeat echoes, the earliest
+    unanswered one with that counter (a DUT process answers its SYNCs in order)."""
     convention = SyncConvention.for_robot(contract)
     assembler, decisions = EventAssembler(contract), Decisions()
-    sync_times: dict[int, int] = {}
+    unanswered: deque[tuple[int, int]] = deque()          # (counter, SYNC time), oldest first
+    sync_starts: list[int] = []
     first: bytes | None = None
     for message in messages:
         frame_id, data = message.arbitration_id, bytes(message.data)
         if frame_id == convention.sync.frame_id:
             sync = convention.decode_sync(data)
-            sync_times[sync.counter] = sync.time_ns
+            unanswered.append((sync.counter, sync.time_ns))
+            sync_starts.append(sync.time_ns)
         elif frame_id in command_ids:
-            first = data if first is None else first
+            if order == "wire":
+                sent_ns = virtual_ns_of(message.timestamp) - phase_ns
+                step = next((t for t in reversed(sync_starts) if t < sent_ns), None)
+                if step is not None:
+                    decisions.commands.setdefault(step, data)
+            elif first is None:
+                first = data
         elif frame_id == convention.heartbeat.frame_id:
             heartbeat = convention.decode_heartbeat(data)
-            if heartbeat.ready and first is not None and heartbeat.sync_counter in sync_times:
-                decisions.commands.setdefault(sync_times[heartbeat.sync_counter], first)
+            answered = _answered(unanswered, heartbeat.sync_counter) if heartbeat.ready else None
+            if order == "send" and answered is not None and first is not None:
+                decisions.commands.setdefault(answered, first)
             first = None
         else:
             assembler.feed(frame_id, data)
@@ -116,99 +128,135 @@ def logged_decisions(messages: list[can.Message], contract: str, command_ids: fr
     return decisions
 
 
-def rig_steps(messages: list[can.Message], contract: str, phase_ns: int):
-    """The rig's logged frames as the DUT's steps: (the step's SYNC, the frames the DUT drains in it). A log of an
-    external bus is in send order, where SYNC closes each step. The lockstep bus's log is in wire order, stamped in
-    virtual time as each frame ends (SYNC first in its step): there a step's DUT drains what ended by its SYNC time
-    plus the DUT's phase, in wire order, as an in-process DUT does (a long burst's last frames reach it a step
-    later, after the SYNC before them). A DUT process gets a step's frames sorted by arbitration (SyncStepper)."""
-    sync_id = SyncConvention.for_robot(contract).sync.frame_id
+def _answered(unanswered: deque, counter: int) -> int | None:
+    """The SYNC time a heartbeat echoing `counter` answers; the SYNCs before it went unanswered."""
+    while unanswered:
+        sent_counter, time_ns = unanswered.popleft()
+        if sent_counter == counter:
+            return time_ns
+    return None
+
+
+def log_order(folder: Path, rig: list[can.Message], sync_id: int) -> str:
+    """"wire" for a log of the lockstep bus (frames in wire order, stamped in virtual time), "send" for an external
+    bus's (the rig's frames in send order): as the run's result.json says, else guessed from the first frame."""
+    try:
+        order = json.loads((folder / "result.json").read_text()).get("timing", {}).get("log_order")
+    except (OSError, ValueError, AttributeError):
+        order = None
+    if order in ("wire", "send"):
+        return order
+    return "wire" if rig and rig[0].arbitration_id <= sync_id else "send"
+
+
+def rig_steps(messages: list[can.Message], contract: str, order: str, step_ns: int, steps: int, phase_ns: int):
+    """The rig's logged frames as the DUT's steps: (the step's time, the frames the DUT drains in it). In send order
+    (an external bus) each SYNC closes a step, and a DUT process gets its frames sorted by arbitration
+    (SyncStepper). On the lockstep wire the in-process DUT steps every h at t_n + phase and drains, in wire order,
+    what ended by then (a long burst's last frames reach it a step later, after the SYNC before them)."""
+    convention = SyncConvention.for_robot(contract)
     rig = [m for m in messages if m.arbitration_id in _rig_ids(contract)]
-    if rig and rig[0].arbitration_id <= sync_id:       # the lockstep wire: SYNC (or an e-stop) leads each step
-        yield from _by_drain_time(rig, contract, phase_ns)
+    if order == "wire":
+        frames = iter(rig)
+        pending = next(frames, None)
+        for n in range(steps):
+            drain_ns, step = n * step_ns + phase_ns, []
+            while pending is not None and virtual_ns_of(pending.timestamp) <= drain_ns:
+                step.append(pending)
+                pending = next(frames, None)
+            yield n * step_ns, step
         return
-    step: list[can.Message] = []
+    step = []
     for message in rig:
         step.append(message)
-        if message.arbitration_id == sync_id:       # a DUT process gets them in arbitration order (SyncStepper)
-            yield message, sorted(step, key=_arbitration)
+        if message.arbitration_id == convention.sync.frame_id:   # SYNC closes the step
+            yield convention.decode_sync(bytes(message.data)).time_ns, sorted(step, key=_arbitration)
             step = []
 
 
-def _by_drain_time(rig: list[can.Message], contract: str, phase_ns: int):
-    convention = SyncConvention.for_robot(contract)
-    syncs = [m for m in rig if m.arbitration_id == convention.sync.frame_id]
-    frames = iter(rig)
-    pending = next(frames, None)
-    for sync_message in syncs:
-        drain_ns = convention.decode_sync(bytes(sync_message.data)).time_ns + phase_ns
-        step = []
-        while pending is not None and virtual_ns_of(pending.timestamp) <= drain_ns:
-            step.append(pending)
-            pending = next(frames, None)
-        yield sync_message, step
-
-
-def replayed_decisions(messages: list[can.Message], contract: str, command_ids: frozenset[int], node,
-                       bus: _ReplayBus, phase_ns: int) -> tuple[Decisions, int]:
-    """Feed the rig's logged frames to `node` (built on `bus`) one step at a time, in the order its DUT got them,
-    stepping it at the step's SYNC time plus `phase_ns`; what it decides, and the steps replayed."""
-    convention = SyncConvention.for_robot(contract)
-    assembler, decisions, steps = EventAssembler(contract), Decisions(), 0
-    for sync_message, frames in rig_steps(messages, contract, phase_ns):
-        sync = convention.decode_sync(bytes(sync_message.data))
+def replayed_decisions(steps, contract: str, command_ids: frozenset[int], node, bus: _ReplayBus,
+                       phase_ns: int) -> tuple[Decisions, int]:
+    """Feed each step's frames to `node` (built on `bus`) and step it at the step's time plus `phase_ns`; what it
+    decides, and the steps replayed."""
+    assembler, decisions, count = EventAssembler(contract), Decisions(), 0
+    for t_ns, frames in steps:
         bus.rx.extend(frames)
         bus.sent.clear()
-        node.step(sync.time_ns + phase_ns)
-        steps += 1
+        node.step(t_ns + phase_ns)
+        count += 1
         commands = [bytes(m.data) for m in bus.sent if m.arbitration_id in command_ids]
         if commands:
-            decisions.commands[sync.time_ns] = commands[0]
+            decisions.commands[t_ns] = commands[0]
         for sent in bus.sent:
             assembler.feed(sent.arbitration_id, bytes(sent.data))
     decisions.events = [(e.detector, e.time_ns / 1e9, e.magnitude) for e in assembler.events]
-    return decisions, steps
+    return decisions, count
 
 
-def compare(realtime: Decisions, lockstep: Decisions, steps: int) -> ReplayComparison:
+def compare(realtime: Decisions, lockstep: Decisions, steps: int, last_ns: int) -> ReplayComparison:
+    """Events matched one to one (one detector, within TIME_MATCH_S, the same magnitude); commands step by step, a
+    step with a command on one side only differing too (but the run's last, whose command a log may lack)."""
     def unmatched(ours, theirs):
-        out = []
+        left, out = list(theirs), []
         for detector, t, magnitude in ours:
-            if not any(d == detector and abs(u - t) <= TIME_MATCH_S for d, u, _ in theirs):
+            match = next((k for k, (d, u, m) in enumerate(left) if d == detector and abs(u - t) <= TIME_MATCH_S
+                          and math.isclose(m, magnitude, rel_tol=1e-6, abs_tol=1e-9)), None)
+            if match is None:
                 out.append({"detector": detector, "t": t, "magnitude": magnitude})
+            else:
+                del left[match]
         return out
 
-    both = sorted(set(realtime.commands) & set(lockstep.commands))
-    differing = [t for t in both if realtime.commands[t] != lockstep.commands[t]]
+    compared = sorted((set(realtime.commands) | set(lockstep.commands)) - {last_ns})
+    differing = [t for t in compared if realtime.commands.get(t) != lockstep.commands.get(t)]
     return ReplayComparison(steps, len(realtime.events), len(lockstep.events),
                             unmatched(realtime.events, lockstep.events), unmatched(lockstep.events, realtime.events),
-                            len(both), len(differing), differing[0] / 1e9 if differing else None)
+                            len(compared), len(differing), differing[0] / 1e9 if differing else None)
 
 
 def replay_run(folder: Path, loaded, phase_ns: int) -> ReplayComparison:
-    """Replay the run in `folder` (its CAN log) against the plan's DUT node, built in this process from the plan's
-    preset and config, and compare its decisions."""
-    from harness.dut_loader import load_dut_class
+    """Replay the run in `folder` (its CAN log) against the plan's DUT node — the robot's production node for an
+    external DUT, which stands in for it — built in this process from the plan's preset and config, and compare
+    its decisions with those in the log."""
+    from harness.dut_loader import DutLoadError, load_dut_class
 
     log = next((folder / name for name in ("can.blf", "can.log", "can.asc") if (folder / name).is_file()), None)
     if log is None:
         raise ReplayError(f"{folder}: no CAN log (can.blf, can.log or can.asc) to replay")
+    if loaded.plan.dut.node == "none" and not _external(folder):
+        raise ReplayError(f"{folder}: the run had no DUT: there are no decisions to replay")
     node_path = loaded.plan.dut.node if loaded.plan.dut.node not in ("none", "external") else loaded.robot.dut
     if not node_path:
         raise ReplayError(f"{folder}: the plan names no DUT node to replay against")
     contract = loaded.robot.contract
-    messages = [m for m in read_log(log) if not m.is_error_frame and m.channel in (None, 0, MAIN_CHANNEL)]
-    mapping = loaded.robot.signal_mapping()
-    codecs = codecs_for(contract)
-    command_ids = frozenset(codecs[m.message].frame_id for m in mapping.actuators)
-    bus = _ReplayBus()
-    node = load_dut_class(node_path)(bus, None, loaded.plan.dut.preset,
-                                     loaded.robot.node_config(node_path, loaded.plan.dut.config))
     try:
-        replayed, steps = replayed_decisions(messages, contract, command_ids, node, bus, phase_ns)
+        messages = [m for m in read_log(log) if not m.is_error_frame and m.channel in (None, 0, MAIN_CHANNEL)]
+    except (OSError, ValueError) as error:
+        raise ReplayError(f"{log}: cannot read the CAN log ({error})") from None
+    command_ids = frozenset(codecs_for(contract)[m.message].frame_id for m in loaded.robot.signal_mapping().actuators)
+    sync_id = SyncConvention.for_robot(contract).sync.frame_id
+    order = log_order(folder, [m for m in messages if m.arbitration_id in _rig_ids(contract)], sync_id)
+    step_ns = round(loaded.plan.plan.step * 1e9)
+    bus = _ReplayBus()
+    try:
+        node = load_dut_class(node_path)(bus, None, loaded.plan.dut.preset,
+                                         loaded.robot.node_config(node_path, loaded.plan.dut.config))
+        steps = rig_steps(messages, contract, order, step_ns, round(loaded.plan.plan.duration * 1e9 / step_ns),
+                          phase_ns)
+        replayed, count = replayed_decisions(steps, contract, command_ids, node, bus, phase_ns)
+    except DutLoadError as error:
+        raise ReplayError(str(error)) from None
     finally:
         bus.shutdown()
-    return compare(logged_decisions(messages, contract, command_ids), replayed, steps)
+    logged = logged_decisions(messages, contract, command_ids, order, phase_ns)
+    return compare(logged, replayed, count, max([*logged.commands, *replayed.commands], default=0))
+
+
+def _external(folder: Path) -> bool:
+    try:
+        return json.loads((folder / "result.json").read_text()).get("dut", {}).get("node") == "external"
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def write_replay(path: Path, comparison: ReplayComparison) -> Path:

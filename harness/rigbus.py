@@ -152,6 +152,7 @@ class ExternalRig:
         self.versions: list[DutVersion] = []            # every distinct Version seen (two DUTs: two, if they differ)
         self._awaited: int | None = None                # the counter of the last SYNC sent, until it is echoed
         self.paced = False                              # real time: SYNC goes out on time, nobody waits
+        self._sent_sync: int | None = None              # the counter of the latest SYNC sent
         self._clock: Callable[[], int] | None = None    # real time: the run's clock [ns], which stamps the log
         self.faults = list(faults)                      # the plan's frame faults: on the rig's sends, and in its
                                                         # receiver for what arrives (the node is "dut")
@@ -163,7 +164,7 @@ class ExternalRig:
             except can.CanError as error:
                 raise self._lost(error) from None
             if sent.arbitration_id == self.convention.sync.frame_id and not sent.is_error_frame:
-                self._awaited = self.convention.decode_sync(bytes(sent.data)).counter
+                self._awaited = self._sent_sync = self.convention.decode_sync(bytes(sent.data)).counter
             self._log(sent)
 
     def _faulted(self, node: str, message: can.Message) -> list[can.Message]:
@@ -219,12 +220,13 @@ class ExternalRig:
         if message.arbitration_id == self.convention.heartbeat.frame_id:
             heartbeat = self.convention.decode_heartbeat(bytes(message.data))
             if heartbeat.ready:   # a not-ready heartbeat is the DUT's announcement: it closes no step
-                # in real time an echo may come after the next SYNC went out: only an echo repeated at once is a
-                # second DUT's there; lockstep knows the one counter it waits for
-                repeated = heartbeat.sync_counter == self.last_heartbeat
-                if repeated or (heartbeat.sync_counter != self._awaited and not self.paced):
+                # in real time an echo may come after the next SYNC went out: there a second DUT shows as the
+                # latest SYNC echoed twice (a frozen echo of an older one is the watchdog's); lockstep knows the
+                # one counter it waits for
+                counter = heartbeat.sync_counter
+                twice = counter == self.last_heartbeat == self._sent_sync
+                if (self.paced and twice) or (counter != self._awaited and not self.paced):
                     # one DUT echoes each SYNC once, before the rig sends the next: this echo is a second DUT's
-                    counter = heartbeat.sync_counter
                     raise DutConflict(self._conflict(
                         f"SYNC counter {counter} was echoed twice" if counter == self.last_heartbeat else
                         f"a heartbeat echoed SYNC counter {counter}, which the rig was not waiting for"))

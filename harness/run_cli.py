@@ -110,8 +110,11 @@ def run_plans(args: argparse.Namespace, options: RunOptions, interrupts, out: Pa
         return 2, []
     except KeyboardInterrupt:
         return _interrupted_while_loading(path, args, out), []
-    # from here a signal stops only a run's steps (Run.execute); scoring and every output are written whole
-    with interrupts.shielded():
+    # from here a signal stops only a run's steps (Run.execute); scoring and every output are written whole; the
+    # operator's e-stop (SIGUSR1/SIGUSR2) is taken from the first plan to the last output
+    from harness.operator_estop import BUTTON
+
+    with interrupts.shielded(), BUTTON.armed():
         worst = 0
         results = []
         for plan in loaded:

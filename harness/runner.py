@@ -11,6 +11,7 @@ A measurement taken at t_n acts on the plant from t_n+1: one sample of loop dela
 """
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -33,7 +34,7 @@ from harness.environment import Environment
 from harness.instruments.channel import InstrumentError
 from harness.interrupts import INTERRUPTS
 from harness.operator import OperatorNode
-from harness.operator_estop import OperatorEStop
+from harness.operator_estop import BUTTON
 from harness.plan.schema import Plan
 from harness.plant import FMUError, Plant, find_fmu
 from harness.plant_side import CompiledPlantSide, PythonPlantSide, plant_side_refusal
@@ -44,6 +45,7 @@ from harness.step_path import step_path
 from harness.traces import DIAG_MESSAGE, TraceRecorder, diag_message_signals
 
 NS_PER_S = 1_000_000_000
+log = logging.getLogger(__name__)
 PROGRESS_AFTER_S = 5.0
 
 
@@ -168,7 +170,7 @@ class Run:
         self.plant_side: PythonPlantSide | CompiledPlantSide | None = None
         self.plant_side_reason = "the run ended before its plant side was built"
         self.instruments: list = []          # harness.instruments.channel: read beside the bus
-        self.button = OperatorEStop()        # the operator's own e-stop (SIGUSR1 presses, SIGUSR2 releases)
+        self.button = BUTTON                 # the operator's own e-stop (SIGUSR1 presses, SIGUSR2 releases)
 
     def _run_name(self) -> str:
         return self.plan.plan.name + ("-baseline" if self.options.baseline else "")
@@ -245,6 +247,9 @@ class Run:
         self.sync_convention = SyncConvention.for_robot(self.contract)
         self._heartbeat_id = self.sync_convention.heartbeat.frame_id
         self._last_echo: int | None = None
+        self._command_ids = frozenset(self.receiver.command_ids)
+        self._last_command_ns = -1                 # when a DUT command was last seen on the bus
+        self._resume_by: int | None = None         # after an e-stop's release: a command is due by then
         self.sync = SyncSender(self.sync_convention)
         self.plant_side = self._build_plant_side(buses["sync"])
         diag = diag_message_signals(self.contract)
@@ -397,7 +402,7 @@ class Run:
         rig.wait_for_heartbeat(sync_counter, t_ns + self.phase_ns)
         self._observe(t_ns)
         self.supervisor.step(t_ns, self.operator.estopped)
-        self.receiver.excused = self.operator.estopped    # from the next step's command timeout on
+        self._after_estop(t_ns)
         for instrument in self.instruments:
             instrument.step(t_ns, outputs)
         self._record_row(n, t_ns, diag=True)
@@ -418,6 +423,8 @@ class Run:
             if not flags & ERROR:
                 if arbitration_id == self._heartbeat_id:
                     self._heartbeat(data)
+                elif arbitration_id in self._command_ids:
+                    self._last_command_ns = t_ns
                 self.events.feed(arbitration_id, data)
         for arbitration_id, flags, data in diag:
             if flags & ERROR:
@@ -426,6 +433,22 @@ class Run:
                 self.diag_row = list(self.diag_codec.decode(data))
             else:
                 self.events.feed(arbitration_id, data)
+
+    def _after_estop(self, t_ns: int) -> None:
+        """While the rig's e-stop holds the plant a DUT that stops commanding obeys it (no command timeout counted).
+        One that does not command again within the timeout after the release keeps its safe stop latched, as many
+        controllers do until they are reset: counted apart (`safety.silent_after_estop`), the plant held meanwhile."""
+        receiver, pressed = self.receiver, self.operator.estopped
+        if receiver.excused and not pressed:
+            self._resume_by = t_ns + receiver.timeout_ns
+        receiver.excused = pressed
+        if self._resume_by is not None and self._last_command_ns >= self._resume_by - receiver.timeout_ns:
+            self._resume_by = None
+        elif self._resume_by is not None and t_ns >= self._resume_by:
+            self._resume_by = None
+            self.supervisor.counts.silent_after_estop += 1
+            log.warning("t=%.6f s: no DUT command since the e-stop was released: its safe stop stays latched",
+                        t_ns / 1e9)
 
     def _heartbeat(self, data: bytes) -> None:
         """A heartbeat feeds the watchdog when it is ready and its SYNC echo moved on (a frozen one does not)."""
@@ -460,6 +483,8 @@ class Run:
         steps_done = int(np.count_nonzero(step_times))
         simulated = steps_done * self.h_ns / NS_PER_S
         timing = {"wall_time": wall, "simulated_time": simulated,
+                  # how the CAN log orders the rig's frames (harness.replay): the lockstep wire's, or send order
+                  "log_order": "send" if self.dut_mode == "external" else "wire",
                   "realtime_factor": simulated / wall if wall > 0 else math.nan,
                   "step_mean": float(np.mean(step_times[:steps_done])) if steps_done else math.nan,
                   "step_p50": float(np.percentile(step_times[:steps_done], 50)) if steps_done else math.nan,

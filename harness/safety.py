@@ -101,10 +101,12 @@ class SafetyCounts:
     estops: int = 0
     commands_blocked: int = 0          # steps in which the e-stop kept a changed command from the plant
     held_steps: int = 0                # steps the plant spent in the safe state these functions put it in
+    silent_after_estop: int = 0        # e-stop releases after which the DUT did not command again in time
 
     def as_metrics(self, watchdog: bool, step: float) -> dict[str, float]:
         out = {"safety.limit_violations": float(self.limit_violations),
                "safety.safe_state_time": self.held_steps * step,
+               "safety.silent_after_estop": float(self.silent_after_estop),
                "safety.interlock_trips": float(self.interlock_trips), "safety.estops": float(self.estops),
                "safety.commands_blocked": float(self.commands_blocked)}
         if watchdog:

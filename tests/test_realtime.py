@@ -224,6 +224,7 @@ def test_an_acceptance_run_against_a_dut_process_writes_a_pack_that_verifies(tmp
         assert {r["requirement"] for r in requirements["requirements"]} == {"REQ-SAF-02", "REQ-SAF-04"}
         # the log replayed in lockstep against the same node: every step, every answered command compared
         assert replay["steps"] == 2000 and replay["command_steps"] >= 1990 and "Real time against lockstep" in index
+        assert replay["differences"] == 0, replay      # a DUT process steps on SYNC: its decisions are lockstep's
         assert dut.wait(timeout=30) == 0, dut.stderr.read()
     finally:
         for process in (dut, hub):

@@ -237,3 +237,17 @@ def test_the_operators_own_estop_holds_the_plant_from_press_to_release(mode):
     motors = inputs.motors()
     assert record.safety["safety.estops"] == 1 and record.safety["safety.safe_state_time"] == pytest.approx(0.3)
     assert np.all(motors[400:700] == motors[400]) and np.any(motors[700:] != motors[400])
+
+
+def test_a_dut_that_stops_commanding_on_the_estop_is_not_timed_out_and_a_latched_stop_is_counted_apart():
+    """The arm's node stops commanding on the e-stop, as the contract asks, and keeps its safe stop latched after the
+    release: no command timeout either way; the release it did not come back from is counted."""
+    data = {"plan": {"name": "arm-estop", "plant": "arm", "duration": 1.5, "seed": 4},
+            "plant": {"params": {"q_start_1": -0.6228265854120032, "q_start_4": 2.1436229122069}},
+            "operator": {"goal": "hold", "q": [-0.6228265854120032, 0.0, 0.0, 2.1436229122069]},
+            "safety": {"estop": [{"at": 0.5, "release": 1.0}]},
+            "dut": {"node": "contact.arm:ArmNode", "preset": "paper2"}}
+    record = Run(load_plan_data(data, "inline.toml"), RunOptions()).execute()
+    assert record.verdict_error is None
+    assert record.safety["safety.command_timeouts"] == 0 and record.safety["safety.silent_after_estop"] == 1
+    assert record.safety["safety.estops"] == 1

@@ -47,7 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     if args.plans[0] == "verify":
         return _verify(args)
-    with INTERRUPTS.installed() as interrupts:
+    from harness.operator_estop import BUTTON
+
+    with INTERRUPTS.installed() as interrupts, BUTTON.armed():    # an e-stop while packing must not kill it
         return _accept(args, interrupts)
 
 
@@ -112,6 +114,10 @@ def _replay(paths: list[str], results: list, runs: Path) -> None:
             comparison = replay_run(runs / result.plan, loaded, round(loaded.plan.plan.dut_phase * 1e9))
         except ReplayError as error:
             print(f"{PROG}: no replay: {error}", file=sys.stderr)
+            continue
+        except Exception as error:         # the DUT node raised: the runs are evidence still, the pack goes on
+            print(f"{PROG}: no replay of {result.plan}: the node failed: {type(error).__name__}: {error}",
+                  file=sys.stderr)
             continue
         write_replay(runs / result.plan, comparison)
         print(f"{PROG}: {result.plan} replayed in lockstep: {comparison.differences} difference"

@@ -256,6 +256,11 @@ class ActuatorReceiver:
         held = [(target, self.outputs[source]) for target, source in zip(self._hold_targets, self._hold_sources)]
         return held + list(zip(self._set_targets, self._set_values))
 
+    @property
+    def command_ids(self) -> list[int]:
+        """The frame ids of the active command messages."""
+        return list(self._accepted)
+
     def command_inputs(self) -> dict[str, int]:
         """Each data signal of the active command messages -> the plant input (its index) it sets."""
         return {accepted.codec.signal_names[position]: target for accepted in self._accepted.values()

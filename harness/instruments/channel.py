@@ -51,11 +51,13 @@ class Instrument:
     def step(self, t_ns: int, outputs: Sequence[float]) -> None:
         self.emulate(t_ns, outputs)
         if self._clock is not None:
-            now = max(0, self._clock()) / NS_PER_S
-            for value in self.poll():
-                self.readings.add(now, value)
+            # what arrived since the last step, stamped back from this step's time at the instrument's period (a
+            # USB adapter delivers a burst at once); in the run's virtual time, as the truth it is scored against
+            values = self.poll()
+            for k, value in enumerate(values):
+                self.readings.add(max(0, t_ns - (len(values) - 1 - k) * self.period_ns) / NS_PER_S, value)
         elif t_ns >= self._next_ns:
-            self._next_ns = t_ns + self.period_ns
+            self._next_ns += self.period_ns * max(1, (t_ns - self._next_ns) // self.period_ns + 1)
             self.readings.add(t_ns / NS_PER_S, self.read())
 
     def start(self, clock: Callable[[], int]) -> None:
@@ -111,10 +113,14 @@ class ForceGaugeInstrument(Instrument):
             self.emulator = GaugeEmulator(model, baudrate)
             port = self.emulator.port
         self.port = port
+        self.gauge = None
         try:
             self.gauge = ForceGauge(port, baudrate=baudrate)
+            self.gauge.stop_stream()          # a gauge an earlier run left streaming answers queries again
             self.gauge.set_unit("N")
         except (self._error, OSError, ValueError) as error:
+            if self.gauge is not None:
+                self.gauge.close()
             self._close_emulator()
             raise InstrumentError(f"instrument {name}: {port}: {error}") from None
 

@@ -14,12 +14,14 @@ from harness.scoring import Episode
 
 def tap_forces(times: np.ndarray, values: np.ndarray, episodes: Sequence[Episode], window: float,
                period: float) -> list[float]:
-    """Per episode: Σ readings × period over [onset, end + window] / duration (NaN without readings there)."""
+    """Per episode: Σ readings × period over [onset, end + window] (cut at the next episode's onset) / duration
+    (NaN without readings there)."""
     taken = ~np.isnan(values)
     times, values = times[taken], values[taken]
     forces = []
-    for episode in episodes:
-        inside = (times >= episode.onset) & (times <= episode.end + window)
+    for k, episode in enumerate(episodes):
+        stop = min(episode.end + window, episodes[k + 1].onset if k + 1 < len(episodes) else math.inf)
+        inside = (times >= episode.onset) & (times < stop)
         if not inside.any() or episode.duration <= 0:
             forces.append(math.nan)
             continue
@@ -32,7 +34,10 @@ def gauge_metrics(traces: dict[str, np.ndarray], name: str, rate: float, episode
     """`gauge.taps`, `gauge.tap_force_mean|min|max` and `<detector>.gauge_error` for the gauge `name`."""
     times = np.asarray(traces[f"instrument.{name}_time"], dtype=float)
     values = np.asarray(traces[f"instrument.{name}"], dtype=float)
-    forces = tap_forces(times, values, episodes, window, 1.0 / rate)
+    taken = np.sort(times[~np.isnan(values)])
+    # the readings' own spacing (a rate the steps cannot keep, e.g. 300 Hz on 1 ms steps, is not the plan's)
+    period = float(np.median(np.diff(taken))) if len(taken) > 1 else 1.0 / rate
+    forces = tap_forces(times, values, episodes, window, period)
     measured = [f for f in forces if not math.isnan(f)]
     out = {"gauge.taps": float(len(measured)),
            "gauge.tap_force_mean": float(np.mean(measured)) if measured else math.nan,
