@@ -16,10 +16,11 @@ import can
 from buscontract.codec import codecs_for
 from buscontract.contract import load_database
 from buscontract.events import EventAssembler
-from buscontract.frames import FrameEndpoint
 from buscontract.sync import SyncConvention
 from harness.bus.recorder import read_log
 from harness.bus.vtime import virtual_ns_of
+from harness.json_values import json_safe as _finite
+from harness.rigbus import QueuedEndpoint
 
 MAIN_CHANNEL = 1
 TIME_MATCH_S = 0.0015        # two detections of one detector within 1.5 ms are one decision (a step and a half)
@@ -30,25 +31,15 @@ class ReplayError(ValueError):
     """A run folder that cannot be replayed; the message names the file and why."""
 
 
-class _ReplayBus(FrameEndpoint, can.BusABC):
+class _ReplayBus(QueuedEndpoint):
     """The DUT's bus in a replay: the replay puts each step's frames in `rx`; what the node sends is kept in `sent`."""
 
     def __init__(self) -> None:
-        self.rx: deque[can.Message] = deque()
         self.sent: list[can.Message] = []
-        self.channel_info = "replay"
-        super().__init__(channel="replay")
+        super().__init__("replay", "replay")
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self.sent.append(msg)
-
-    def _recv_internal(self, timeout):
-        return (self.rx.popleft() if self.rx else None), False
-
-    def drain(self) -> list[can.Message]:
-        messages = list(self.rx)
-        self.rx.clear()
-        return messages
 
 
 @dataclass
@@ -264,16 +255,6 @@ def write_replay(path: Path, comparison: ReplayComparison) -> Path:
     path = path / "replay.json" if path.is_dir() else path
     path.write_text(json.dumps(_finite(comparison.as_dict()), indent=2) + "\n")
     return path
-
-
-def _finite(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_finite(v) for v in value]
-    return value
 
 
 def add_arguments(parser) -> None:

@@ -17,6 +17,7 @@ from buscontract.events import detector_ids, detector_traits
 from harness import golden
 from harness.environment import assign_slots, obstacle_models
 from harness.estimates import SiteTruth, force_errors, location_errors, stiffness_scores
+from harness.json_values import json_safe as _finite
 from harness.interaction import SETPOINT_PARAMETER, force_oscillation, normal_force_error, peak_force, penetration
 from harness.separation import detector_separations
 from harness.measurements import Measurement, judge
@@ -62,15 +63,6 @@ class Result:
         return _finite(out)
 
 
-def _finite(value):
-    """JSON has no NaN: NaN and infinities become null."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
 
 
 def _sha256(path: Path) -> str:

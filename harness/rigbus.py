@@ -101,18 +101,14 @@ def _log_refusal(listeners: list) -> str | None:
     return None
 
 
-class _SharedEndpoint(FrameEndpoint, can.BusABC):
-    """One rig node's view of the shared external connection: sends go out (and into the log at virtual time);
-    receives come from the demultiplexer."""
+class QueuedEndpoint(FrameEndpoint, can.BusABC):
+    """A node's endpoint whose receive side is a queue something else fills (`rx`); a subclass says where sends go."""
 
-    def __init__(self, name: str, rig: "ExternalRig"):
-        self._rig = rig
+    def __init__(self, name: str, channel_info: str):
+        self.name = name
         self.rx: deque[can.Message] = deque()
-        self.channel_info = f"external:{name}"
+        self.channel_info = channel_info
         super().__init__(channel=name)
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self._rig.send(msg, self.channel_info.removeprefix("external:"))
 
     def _recv_internal(self, timeout):
         return (self.rx.popleft() if self.rx else None), False
@@ -121,6 +117,18 @@ class _SharedEndpoint(FrameEndpoint, can.BusABC):
         messages = list(self.rx)
         self.rx.clear()
         return messages
+
+
+class _SharedEndpoint(QueuedEndpoint):
+    """One rig node's view of the shared external connection: sends go out (and into the log at virtual time);
+    receives come from the demultiplexer."""
+
+    def __init__(self, name: str, rig: "ExternalRig"):
+        self._rig = rig
+        super().__init__(name, f"external:{name}")
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._rig.send(msg, self.name)
 
 
 class ExternalRig:

@@ -3,9 +3,10 @@ measurement, value, limit, margin) and its verdict; judged measurements without 
 from __future__ import annotations
 
 import html
-import math
 from dataclasses import asdict, dataclass
 from typing import Any, Callable, Iterable
+
+from harness.json_values import json_safe
 
 NO_ID = "(no id)"
 SEVERITY = {"pass": 0, "fail": 1, "error": 2}
@@ -74,17 +75,6 @@ def overall_verdict(results: Iterable[dict[str, Any]], rows: Iterable[Requiremen
 def matrix_json(rows: Iterable[RequirementRow]) -> list[dict[str, Any]]:
     """The matrix as plain JSON-able dicts; NaN and infinities become null (JSON has none)."""
     return [json_safe(asdict(row)) for row in rows]
-
-
-def json_safe(value: Any) -> Any:
-    """value with NaN and infinities (in any nested dict, list or tuple) as None."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    return value
 
 
 def matrix_html(rows: Iterable[RequirementRow]) -> str:

@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 from urllib.parse import quote
 
-from harness.acceptance.matrix import RequirementRow, json_safe, matrix_html, matrix_json, overall_verdict, \
-    requirements_matrix
+from harness.acceptance.matrix import RequirementRow, matrix_html, matrix_json, overall_verdict, requirements_matrix
+from harness.json_values import json_safe
 
 MANIFEST = "MANIFEST.sha256"
 EPOCH = (1980, 1, 1, 0, 0, 0)          # the earliest date a zip can hold: equal inputs, equal bytes
