@@ -12,6 +12,18 @@ from typing import Iterator
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
+def install_handlers(handlers: dict) -> dict:
+    """Install `handlers` (signal -> function); the handlers they replace, for `restore_handlers`."""
+    return {signum: signal.signal(signum, handler) for signum, handler in handlers.items()}
+
+
+def restore_handlers(previous: dict, ignore: bool = False) -> None:
+    """Put back what `install_handlers` replaced (SIG_IGN for each with `ignore`); a handler set outside Python
+    (None) goes back as SIG_DFL."""
+    for signum, handler in previous.items():
+        signal.signal(signum, signal.SIG_IGN if ignore else signal.SIG_DFL if handler is None else handler)
+
+
 class Interrupts:
     """`received` counts the signals since `installed()`; the first one is `pending` until it is delivered (raised
     as KeyboardInterrupt where the code is `open` and no write `hold`s it) or `taken` by the code that records the
@@ -63,16 +75,14 @@ class Interrupts:
             yield self
             return
         if self._depth == 0:
-            self._previous = {s: signal.signal(s, self._handle) for s in SIGNALS}
+            self._previous = install_handlers({s: self._handle for s in SIGNALS})
         self._depth += 1
         try:
             yield self
         finally:
             self._depth -= 1
             if self._depth == 0:
-                ignore = ending and self.received > 0
-                for s, handler in self._previous.items():
-                    signal.signal(s, signal.SIG_IGN if ignore else signal.SIG_DFL if handler is None else handler)
+                restore_handlers(self._previous, ignore=ending and self.received > 0)
                 # forget what was received; not `hold`: a recorder in another thread may be mid-write
                 self.received, self.pending, self.delivered, self.open = 0, False, False, True
 

@@ -12,6 +12,10 @@ from buscontract.events import (FORCE_REPORT, LOCATION_REPORT, STIFFNESS_REPORT,
                                 detector_traits)
 
 TIMING_PREFIX = "timing."
+TIMING_METRICS = {"timing.lateness_p50": "s", "timing.lateness_p99": "s", "timing.lateness_max": "s",
+                  "timing.late_steps": "1", "timing.late_step_fraction": "1",
+                  "timing.sync_command_latency_p50": "s", "timing.sync_command_latency_p99": "s"}
+ANSWER_METRICS = ("timing.sync_command_latency_p50", "timing.sync_command_latency_p99")   # with a DUT only
 DETECTOR_METRICS = {
     "recall": "1", "false_alarms": "1", "false_alarm_rate": "1/s", "latency_median": "s", "latency_p95": "s",
     "detections": "1",
@@ -113,11 +117,7 @@ def _timing(sources: MetricSources) -> dict[str, str]:
     only a real-time plan may expect them."""
     if not sources.realtime:
         return {}
-    out = {"timing.lateness_p50": "s", "timing.lateness_p99": "s", "timing.lateness_max": "s",
-           "timing.late_steps": "1", "timing.late_step_fraction": "1"}
-    if sources.has_dut:
-        out.update({"timing.sync_command_latency_p50": "s", "timing.sync_command_latency_p99": "s"})
-    return out
+    return {name: unit for name, unit in TIMING_METRICS.items() if sources.has_dut or name not in ANSWER_METRICS}
 
 
 @producer("dut_reports")

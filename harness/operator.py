@@ -1,6 +1,7 @@
 """The operator above the DUT: sends the plan's goal as the contract's goal message (its parameters fill the
-message's signals by name, buscontract.goals), the enable at the start, the e-stop frame at its DBC cycle (and at once when the plan's e-stop is pressed or released), tap
-mode beside a motion goal, and the setpoints of a streamed goal at its message's cycle."""
+message's signals by name, buscontract.goals), the enable at the start, the e-stop frame at its DBC cycle (and at
+once when an e-stop is pressed or released), tap mode beside a motion goal, and the setpoints of a streamed goal at
+its message's cycle."""
 from __future__ import annotations
 
 import can

@@ -12,6 +12,8 @@ import threading
 from contextlib import contextmanager
 from typing import Iterator
 
+from harness.interrupts import install_handlers, restore_handlers
+
 PRESS, RELEASE = signal.SIGUSR1, signal.SIGUSR2
 
 
@@ -41,16 +43,14 @@ class OperatorEStop:
             yield self
             return
         if self._depth == 0:
-            self._previous = {PRESS: signal.signal(PRESS, self._press),
-                              RELEASE: signal.signal(RELEASE, self._release)}
+            self._previous = install_handlers({PRESS: self._press, RELEASE: self._release})
         self._depth += 1
         try:
             yield self
         finally:
             self._depth -= 1
             if self._depth == 0:
-                for signum, handler in self._previous.items():
-                    signal.signal(signum, handler)
+                restore_handlers(self._previous)
 
 
 BUTTON = OperatorEStop()

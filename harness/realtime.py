@@ -22,7 +22,7 @@ class Pacer:
     def __init__(self, step_ns: int, steps: int, idle: Callable[[float], None] | None = None,
                  clock: Callable[[], int] = time.monotonic_ns):
         self.step_ns = step_ns
-        self.idle = idle or (lambda seconds: time.sleep(seconds))
+        self.idle = idle or time.sleep
         self.clock = clock
         self.lateness_ns = np.zeros(steps, dtype=np.int64)
         self.start_ns = 0

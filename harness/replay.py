@@ -205,7 +205,7 @@ def compare(realtime: Decisions, lockstep: Decisions, steps: int, last_ns: int) 
                             len(compared), len(differing), differing[0] / 1e9 if differing else None)
 
 
-def replay_run(folder: Path, loaded, phase_ns: int) -> ReplayComparison:
+def replay_run(folder: Path, loaded) -> ReplayComparison:
     """Replay the run in `folder` (its CAN log) against the plan's DUT node — the robot's production node for an
     external DUT, which stands in for it — built in this process from the plan's preset and config, and compare
     its decisions with those in the log."""
@@ -227,7 +227,7 @@ def replay_run(folder: Path, loaded, phase_ns: int) -> ReplayComparison:
     command_ids = frozenset(codecs_for(contract)[m.message].frame_id for m in loaded.robot.signal_mapping().actuators)
     sync_id = SyncConvention.for_robot(contract).sync.frame_id
     order = log_order(folder, [m for m in messages if m.arbitration_id in _rig_ids(contract)], sync_id)
-    step_ns = round(loaded.plan.plan.step * 1e9)
+    step_ns, phase_ns = round(loaded.plan.plan.step * 1e9), round(loaded.plan.plan.dut_phase * 1e9)
     bus = _ReplayBus()
     try:
         node = load_dut_class(node_path)(bus, None, loaded.plan.dut.preset,
@@ -270,7 +270,7 @@ def main(args) -> int:
 
     try:
         run = load_run(args.run)
-        comparison = replay_run(run.folder, run.loaded, round(run.loaded.plan.plan.dut_phase * 1e9))
+        comparison = replay_run(run.folder, run.loaded)
     except (SweepError, ReplayError) as error:
         print(f"harness replay: {error}", file=sys.stderr)
         return 2

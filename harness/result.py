@@ -63,8 +63,6 @@ class Result:
         return _finite(out)
 
 
-
-
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 

@@ -50,7 +50,6 @@ class LockstepRig:
 
     def __init__(self, bitrate: int, data_bitrate: int | None, exact_stuffing: bool, faults: BuiltFaults,
                  listeners: list, with_dut: bool, reference_bus: bool = False):
-        self.paced = False
         #: why the main bus runs the Python model, or None: it runs compiled (harness/kernel/bus.c)
         self.python_bus_reason = "the run asked for the Python reference path" if reference_bus else \
             compiled_refusal(faults.send, faults.wire, faults.floods, exact_stuffing) or _log_refusal(listeners)
@@ -80,7 +79,6 @@ class LockstepRig:
 
     def pace(self, clock: Callable[[], int]) -> None:
         """Real time: the lockstep bus keeps its virtual timing model, whose log stays in virtual time."""
-        self.paced = True
 
     def idle(self, seconds: float) -> None:
         """Real time, before a step's deadline: nothing arrives from outside, so sleep."""
@@ -159,7 +157,6 @@ class ExternalRig:
         self.dut_version: DutVersion | None = None     # from the Version frame the DUT joined with
         self.versions: list[DutVersion] = []            # every distinct Version seen (two DUTs: two, if they differ)
         self._awaited: int | None = None                # the counter of the last SYNC sent, until it is echoed
-        self.paced = False                              # real time: SYNC goes out on time, nobody waits
         self._sent_sync: int | None = None              # the counter of the latest SYNC sent
         self._clock: Callable[[], int] | None = None    # real time: the run's clock [ns], which stamps the log
         self.faults = list(faults)                      # the plan's frame faults: on the rig's sends, and in its
@@ -291,10 +288,14 @@ class ExternalRig:
         while (message := self._recv(0.0)) is not None:
             self._route(message)
 
+    @property
+    def paced(self) -> bool:
+        """Real time: SYNC goes out on time and nobody waits."""
+        return self._clock is not None
+
     def pace(self, clock: Callable[[], int]) -> None:
         """Real time from now: frames are stamped by `clock` (ns since step 0's deadline) as they are sent or
         arrive, and no step waits for the DUT's heartbeat."""
-        self.paced = True
         self._clock = clock
         self._wall_offset_ns = time.time_ns() - clock()
 

@@ -94,9 +94,9 @@ def _main_run(args: argparse.Namespace, interrupts) -> int:
 
 
 def run_plans(args: argparse.Namespace, options: RunOptions, interrupts, out: Path,
-              prog: str = "harness run") -> tuple[int, list[Result]]:
+              prog: str = "harness run") -> tuple[int, list[tuple[LoadedPlan, Result]]]:
     """Load every plan of `args.plans` (all refused before any runs), run them into `out`, one summary line each;
-    the exit code (as `harness run`'s) and the results."""
+    the exit code (as `harness run`'s) and each plan that ran with its result."""
     loaded: list[LoadedPlan] = []
     path = args.plans[0]
     try:
@@ -126,7 +126,7 @@ def run_plans(args: argparse.Namespace, options: RunOptions, interrupts, out: Pa
                 result = run_plan(plan, options)
             except BAD_INPUT as error:
                 print(f"{prog}: {error}", file=sys.stderr)
-                return 2, results
+                return 2, list(zip(loaded, results))
             write_outputs(result, out)
             results.append(result)
             print(summary_line(result), flush=True)
@@ -141,7 +141,7 @@ def run_plans(args: argparse.Namespace, options: RunOptions, interrupts, out: Pa
             if left:
                 print(f"{prog}: interrupted: {left} plan{'s' if left > 1 else ''} not run", file=sys.stderr)
                 worst = EXIT["error"]
-        return worst, results
+        return worst, list(zip(loaded, results))
 
 
 def _check_unique_name(loaded: list[LoadedPlan]) -> None:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
@@ -33,6 +34,7 @@ from harness.dut_loader import DutLoadError, load_dut_class
 from harness.environment import Environment
 from harness.instruments.channel import InstrumentError
 from harness.interrupts import INTERRUPTS
+from harness.metrics import TIMING_METRICS, TIMING_PREFIX
 from harness.operator import OperatorNode
 from harness.operator_estop import BUTTON
 from harness.plan.schema import Plan
@@ -263,10 +265,9 @@ class Run:
     def _answer_meter(self, parameters: dict):
         """The SYNC → command latency, from the frames as the log stamps them (harness.answer_latency)."""
         from harness.answer_latency import AnswerLatency
-        from buscontract.codec import codecs_for as codecs
 
-        messages = codecs(self.contract)
-        ids = [messages[m.message].frame_id for m in self.mapping.actuators_for(parameters)]
+        codecs = codecs_for(self.contract)
+        ids = [codecs[m.message].frame_id for m in self.mapping.actuators_for(parameters)]
         self.answers = AnswerLatency(SyncConvention.for_robot(self.contract), ids)
         return self.answers
 
@@ -349,21 +350,28 @@ class Run:
     def _steps(self, step_times: np.ndarray) -> None:
         bar = self._progress_bar()
         if self.realtime:
-            self._paced_steps(step_times, bar)
+            with self._paced() as wait:
+                self._loop(step_times, bar, wait)
         else:
-            for n in range(self.n_steps):
-                t0 = time.perf_counter()
-                self._step(n)
-                step_times[n] = time.perf_counter() - t0
-                if bar is not None and n % 1000 == 999:
-                    bar.update(1000 * self.h_ns / NS_PER_S)
+            self._loop(step_times, bar, None)
         if bar is not None:
             bar.close()
         self._record_row(self.n_steps, self.n_steps * self.h_ns, diag=False)
 
-    def _paced_steps(self, step_times: np.ndarray, bar) -> None:
-        """Real time: step n starts at its deadline on the monotonic clock (harness.realtime); the rig receives
-        while it waits and never waits for the DUT."""
+    def _loop(self, step_times: np.ndarray, bar, wait) -> None:
+        for n in range(self.n_steps):
+            if wait is not None:
+                wait(n)
+            t0 = time.perf_counter()
+            self._step(n)
+            step_times[n] = time.perf_counter() - t0
+            if bar is not None and n % 1000 == 999:
+                bar.update(1000 * self.h_ns / NS_PER_S)
+
+    @contextmanager
+    def _paced(self):
+        """Real time: the process's real-time settings for the steps, and the wait that starts step n at its
+        deadline on the monotonic clock (harness.realtime); the rig receives while it waits, never for the DUT."""
         from buscontract.rtprocess import PIN_LAST, RIG_PRIORITY, RealtimeProcess
         from harness.realtime import Pacer
 
@@ -373,14 +381,8 @@ class Run:
             pacer.start()
             self.rig.pace(pacer.elapsed_ns)
             for instrument in self.instruments:
-                instrument.start(pacer.elapsed_ns)
-            for n in range(self.n_steps):
-                pacer.wait(n)
-                t0 = time.perf_counter()
-                self._step(n)
-                step_times[n] = time.perf_counter() - t0
-                if bar is not None and n % 1000 == 999:
-                    bar.update(1000 * self.h_ns / NS_PER_S)
+                instrument.start()
+            yield pacer.wait
 
     def _progress_bar(self):
         if not self.options.progress or self.plan.plan.duration < PROGRESS_AFTER_S:
@@ -526,9 +528,8 @@ class Run:
         timing.update(mode="realtime", realtime=settings, **pacing, **answers,
                       **({"sync_command_latency_from": source} if answers else {}))
         figures = {**pacing, **answers}
-        return {f"timing.{name}": float(value) for name, value in figures.items()
-                if name in ("lateness_p50", "lateness_p99", "lateness_max", "late_steps", "late_step_fraction",
-                            "sync_command_latency_p50", "sync_command_latency_p99")}
+        return {f"{TIMING_PREFIX}{name}": float(value) for name, value in figures.items()
+                if f"{TIMING_PREFIX}{name}" in TIMING_METRICS}
 
     def _detections(self):
         from harness.scoring import Detection

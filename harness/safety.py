@@ -145,7 +145,6 @@ class SafetySupervisor:
         self._held = _SafeState()
         self._last_heartbeat_ns = 0
         self._fresh = False
-        self._estopped = False
 
     @property
     def watchdog(self) -> bool:
@@ -187,13 +186,13 @@ class SafetySupervisor:
                                    f"heartbeat for {self.watchdog_ns // self.step_ns} cycles)")
 
     def _estop(self, t_ns: int, active: bool) -> None:
-        if active and not self._estopped:
+        held = "estop" in self._held.reasons
+        if active and not held:
             self.counts.estops += 1
             log.warning("t=%.6f s: e-stop: no DUT command reaches the plant until it is released", t_ns / 1e9)
             self._enter("estop")
-        elif not active and self._estopped:
+        elif held and not active:
             self._leave("estop")
-        self._estopped = active
 
     def _interlock(self, t_ns: int) -> None:
         inputs = self.inputs

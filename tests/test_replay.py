@@ -21,12 +21,12 @@ PLAN = {"plan": {"name": "replayed", "plant": "tendril", "duration": 2.0, "seed"
 def test_a_lockstep_run_replays_without_a_difference_and_another_dut_shows_its_own(tmp_path, capsys):
     loaded = load_plan_data(PLAN, "inline.json", json.dumps(PLAN))      # the run keeps it: plan.json
     folder = write_outputs(run_plan(loaded, RunOptions(out_dir=str(tmp_path))), tmp_path)
-    same = replay_run(folder, loaded, 500_000)
+    same = replay_run(folder, loaded)
     assert same.steps == 2000 and same.command_steps == 1999 and same.realtime_events >= 1
     assert same.differences == 0 and same.lockstep_events == same.realtime_events
     assert main(argparse.Namespace(run=str(folder), out=None)) == 0
     keener = load_plan_data({**PLAN, "dut": {**PLAN["dut"], "config": {"thresholds": {"dim": 0.05}}}}, "inline.toml")
-    other = replay_run(folder, keener, 500_000)
+    other = replay_run(folder, keener)
     assert other.lockstep_events > other.realtime_events             # a lower DIM threshold detects more, and sooner
     assert {e["detector"] for e in other.only_lockstep + other.only_realtime} == {"dim"}
     assert other.command_steps_differing == 0                         # tap mode is off: detections steer nothing

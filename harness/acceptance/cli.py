@@ -81,7 +81,8 @@ def _accept(args: argparse.Namespace, interrupts) -> int:
         return 2
     with _run_folder(args.runs, out) as runs:
         options = replace(options, out_dir=str(runs))
-        code, results = run_cli.run_plans(args, options, interrupts, runs, prog=PROG)
+        code, ran = run_cli.run_plans(args, options, interrupts, runs, prog=PROG)
+        results = [result for _, result in ran]
         stopped = any(result.reason == "interrupted" for result in results)
         if len(results) < len(args.plans) or stopped:     # refused or interrupted: a partial pack is no evidence
             if results:
@@ -93,25 +94,23 @@ def _accept(args: argparse.Namespace, interrupts) -> int:
 
         with interrupts.shielded():
             if not args.no_replay:
-                _replay(args.plans, results, runs)
+                _replay(ran, runs)
             write_pack([runs / result.plan for result in results], out, _provenance(args, results))
         print(f"{PROG}: wrote {out} ({len(results)} plan{'s' if len(results) > 1 else ''}); check it with "
               f"`{PROG} verify {out}`")
         return code
 
 
-def _replay(paths: list[str], results: list, runs: Path) -> None:
+def _replay(ran: list, runs: Path) -> None:
     """Each run's CAN log replayed in lockstep against the plan's DUT node (harness.replay), into replay.json; a
     run that cannot be replayed says why on stderr and goes into the pack without one."""
-    from harness.plan.loader import load_plan
     from harness.replay import ReplayError, replay_run, write_replay
 
-    for path, result in zip(paths, results):
+    for loaded, result in ran:
         if result.verdict == "error":
             continue
-        loaded = load_plan(path)
         try:
-            comparison = replay_run(runs / result.plan, loaded, round(loaded.plan.plan.dut_phase * 1e9))
+            comparison = replay_run(runs / result.plan, loaded)
         except ReplayError as error:
             print(f"{PROG}: no replay: {error}", file=sys.stderr)
             continue

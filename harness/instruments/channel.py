@@ -1,11 +1,12 @@
 """Instrument channels of a run: a plan's `[[instrument]]` entries, one registered kind each (a force gauge so far),
 read beside the bus and recorded with their own timestamps. In lockstep a reading is asked for at its virtual
 sample time and waited for (deterministic); in real time the instrument streams at its rate and each step takes,
-without waiting, what has arrived, stamped with the run's clock, so a slow serial line never holds up a step."""
+without waiting, what has arrived, so a slow serial line never holds up a step. Readings are stamped in the run's
+virtual time, as the truth they are scored against."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, ClassVar, Sequence
+from typing import ClassVar, Sequence
 
 import numpy as np
 
@@ -23,7 +24,7 @@ class InstrumentError(RuntimeError):
 
 @dataclass
 class Readings:
-    """What an instrument reported: times [s, run time] and values (in its quantity's SI unit)."""
+    """What an instrument reported: times [s, virtual time] and values (in its quantity's SI unit)."""
 
     times: list[float] = field(default_factory=list)
     values: list[float] = field(default_factory=list)
@@ -34,7 +35,7 @@ class Readings:
 
 
 class Instrument:
-    """One instrument: `step(t_ns, outputs)` each step (the plant's outputs at t_n, for an emulated one), `start(clock)`
+    """One instrument: `step(t_ns, outputs)` each step (the plant's outputs at t_n, for an emulated one), `start()`
     when a real-time run starts pacing, `close()`; `readings` collects what it reported."""
 
     kind: ClassVar[str] = ""
@@ -46,13 +47,13 @@ class Instrument:
         self.period_ns = round(NS_PER_S / rate)
         self.readings = Readings()
         self._next_ns = 0
-        self._clock: Callable[[], int] | None = None
+        self._streaming = False
 
     def step(self, t_ns: int, outputs: Sequence[float]) -> None:
         self.emulate(t_ns, outputs)
-        if self._clock is not None:
+        if self._streaming:
             # what arrived since the last step, stamped back from this step's time at the instrument's period (a
-            # USB adapter delivers a burst at once); in the run's virtual time, as the truth it is scored against
+            # USB adapter delivers a burst at once)
             values = self.poll()
             for k, value in enumerate(values):
                 self.readings.add(max(0, t_ns - (len(values) - 1 - k) * self.period_ns) / NS_PER_S, value)
@@ -60,10 +61,10 @@ class Instrument:
             self._next_ns += self.period_ns * max(1, (t_ns - self._next_ns) // self.period_ns + 1)
             self.readings.add(t_ns / NS_PER_S, self.read())
 
-    def start(self, clock: Callable[[], int]) -> None:
-        """Real time from now: the instrument streams at its rate and each step takes what has arrived, stamped by
-        `clock` (ns since step 0's deadline). No thread: one would fight the paced loop for the interpreter."""
-        self._clock = clock
+    def start(self) -> None:
+        """Real time from now: the instrument streams at its rate and each step takes what has arrived. No thread:
+        one would fight the paced loop for the interpreter."""
+        self._streaming = True
         self.begin_stream()
 
     def close(self) -> None:
