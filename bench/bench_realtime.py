@@ -19,7 +19,7 @@ import numpy as np
 
 from buscontract.rtprocess import PIN_LAST, RIG_PRIORITY, RealtimeProcess
 from harness.plan.loader import load_plan
-from harness.realtime import bare_loop_lateness, lateness_summary
+from harness.realtime import bare_loop, lateness_summary
 from harness.runner import RunOptions, run_plan
 
 STEP_NS = 1_000_000
@@ -59,7 +59,7 @@ def start_hub() -> tuple[subprocess.Popen, str]:
 
 def bare_round(seconds: float) -> np.ndarray:
     with RealtimeProcess(PIN_LAST, RIG_PRIORITY):
-        return bare_loop_lateness(STEP_NS, round(seconds * 1e9 / STEP_NS))
+        return bare_loop(STEP_NS, round(seconds * 1e9 / STEP_NS)).lateness_ns
 
 
 def rig_round(plan: Path, bus: str) -> tuple[np.ndarray, dict]:
@@ -99,6 +99,9 @@ def main() -> None:
                 print(row(f"round {k + 1}: rig + DUT over hub", timing) +
                       f"  SYNC→command p50 {timing['sync_command_latency_p50'] * 1e6:.0f} µs"
                       f" p99 {timing['sync_command_latency_p99'] * 1e6:.0f} µs", flush=True)
+                print(f"{'':28s} step work p50 {timing['step_work_p50'] * 1e6:.0f} µs p99 "
+                      f"{timing['step_work_p99'] * 1e6:.0f} µs max {timing['step_work_max'] * 1e3:.3f} ms; late "
+                      f"after the step before overran: {timing['late_steps_after_overrun']}", flush=True)
     finally:
         for process in (dut, hub):
             process.kill()
@@ -111,6 +114,10 @@ def main() -> None:
     print(f"{'rig + DUT over hub':28s} p99 per round {', '.join(f'{p * 1e6:.2f}' for p in p99s)} µs; "
           f"late {late} (bare {pooled['late_steps']}); max {max(t['lateness_max'] for t in rig) * 1e3:.3f} ms")
     print(f"rig p99 − bare p99: {(max(p99s) - pooled['lateness_p99']) * 1e6:+.2f} µs (the worst round; target ≤ 20)")
+    overran = sum(t["late_steps_after_overrun"] for t in rig)
+    print(f"the rig's late steps: {overran} after its own step overran, {late - overran} late out of the wait (the "
+          f"host's, as all of the bare loop's); its step work p99 {max(t['step_work_p99'] for t in rig) * 1e6:.0f} µs "
+          f"(worst round), max {max(t['step_work_max'] for t in rig) * 1e3:.3f} ms")
     print(f"SYNC → command over the hub: p50 {np.median([a[0] for a in answers]) * 1e6:.0f} µs, "
           f"p99 {max(a[1] for a in answers) * 1e6:.0f} µs (the worst round)")
     settings = rig[-1].get("realtime", {})

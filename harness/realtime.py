@@ -15,9 +15,11 @@ LATENESS_BINS_US = (0, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000)
 
 class Pacer:
     """Step n starts at start + n·h on the monotonic clock. `wait(n)` hands the time before the deadline to `idle`
-    (the rig receives frames there; None sleeps), spins the last SPIN_NS, and records how late step n started. A
-    step that starts more than a step late moves every later deadline back by the whole steps it lost
-    (`dropped_deadlines`), so a stall is followed by steps at the rate again, not by a burst of them."""
+    (the rig receives frames there; None sleeps), spins the last SPIN_NS, and records how late step n started and
+    how long step n-1's own work took (from its start to this wait). A step that starts more than a step late moves
+    every later deadline back by the whole steps it lost (`dropped_deadlines`), so a stall is followed by steps at
+    the rate again, not by a burst of them. A late step is an overrun when the work before it ran past its deadline
+    (the wait had nothing left to wait), else it came late out of the wait: a wake-up or a spin the host delayed."""
 
     def __init__(self, step_ns: int, steps: int, idle: Callable[[float], None] | None = None,
                  clock: Callable[[], int] = time.monotonic_ns):
@@ -25,9 +27,12 @@ class Pacer:
         self.idle = idle or time.sleep
         self.clock = clock
         self.lateness_ns = np.zeros(steps, dtype=np.int64)
+        self.work_ns = np.zeros(steps, dtype=np.int64)     # step n's work: from its start to the wait for n+1
         self.start_ns = 0
         self.steps = 0
         self.dropped_deadlines = 0        # whole steps the deadlines moved back after stalls
+        self.late_overruns = 0            # late steps whose previous step's work ended past their deadline
+        self._step_started = 0
 
     def start(self) -> None:
         self.start_ns = self.clock() + self.step_ns     # one step's grace: the first deadline is not already due
@@ -39,15 +44,33 @@ class Pacer:
     def wait(self, n: int) -> None:
         deadline = self.start_ns + (n + self.dropped_deadlines) * self.step_ns
         clock = self.clock
+        entered = clock()
+        if n:
+            self.work_ns[n - 1] = entered - self._step_started
         while (remaining := deadline - clock()) > SPIN_NS:
             self.idle((remaining - SPIN_NS) / 1e9)
         while clock() < deadline:
             pass
-        lateness = clock() - deadline
+        self._step_started = started = clock()
+        lateness = started - deadline
         self.lateness_ns[n] = lateness
         if lateness > self.step_ns:
             self.dropped_deadlines += lateness // self.step_ns
+            self.late_overruns += entered >= deadline
         self.steps = n + 1
+
+    def summary(self) -> dict[str, Any]:
+        """The lateness summary of the steps made, the deadlines dropped, and where the late steps came from: the
+        step work's p50, p99 and max [s] (the last step's work is not waited on: not counted) and the late steps
+        after an overrun."""
+        made = self.steps
+        work = self.work_ns[:max(made - 1, 0)] / 1e9
+        summary = {**lateness_summary(self.lateness_ns[:made], self.step_ns),
+                   "dropped_deadlines": self.dropped_deadlines, "late_steps_after_overrun": self.late_overruns}
+        if len(work):
+            summary.update(step_work_p50=float(np.percentile(work, 50)), step_work_p99=float(np.percentile(work, 99)),
+                           step_work_max=float(work.max()))
+        return summary
 
 
 def lateness_summary(lateness_ns: np.ndarray, step_ns: int) -> dict[str, Any]:
@@ -64,10 +87,10 @@ def lateness_summary(lateness_ns: np.ndarray, step_ns: int) -> dict[str, Any]:
                                       in zip(LATENESS_BINS_US, [*LATENESS_BINS_US[1:], np.inf], counts)}}
 
 
-def bare_loop_lateness(step_ns: int, steps: int) -> np.ndarray:
+def bare_loop(step_ns: int, steps: int) -> Pacer:
     """The yardstick: the same sleep-and-spin pacing with no work in the step (bench/bench_realtime.py)."""
     pacer = Pacer(step_ns, steps)
     pacer.start()
     for n in range(steps):
         pacer.wait(n)
-    return pacer.lateness_ns
+    return pacer

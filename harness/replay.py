@@ -1,13 +1,15 @@
 """A real-time run replayed in lockstep: the frames the rig sent (sensor frames, goals, SYNC), read back from its CAN
-log, are fed step by step — each SYNC closes a step, as on the wire — to the plan's DUT node built afresh in this
-process, and what it decides (its commands, its contact events) is set beside what it decided in real time (the
-DUT's frames in the same log). Where they differ is where wall-clock timing changed the DUT's decisions."""
+log, are fed step by step — each SYNC closes a step, as on the wire — to a DUT, and what it decides (its commands,
+its contact events) is set beside what it decided in real time (the DUT's frames in the same log). The DUT is the
+plan's node built afresh in this process, or, with a bus, the DUT on that bus itself (a controller in its own
+process or on a real interface), driven in lockstep: each step's frames, then SYNC, then a wait for its echo.
+Where they differ is where wall-clock timing changed the DUT's decisions."""
 from __future__ import annotations
 
 import json
 import math
 from collections import deque
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +22,7 @@ from buscontract.sync import SyncConvention
 from harness.bus.recorder import read_log
 from harness.bus.vtime import virtual_ns_of
 from harness.json_values import json_safe as _finite
-from harness.rigbus import QueuedEndpoint
+from harness.rigbus import BusLost, DutError, ExternalRig, QueuedEndpoint
 
 MAIN_CHANNEL = 1
 TIME_MATCH_S = 0.0015        # two detections of one detector within 1.5 ms are one decision (a step and a half)
@@ -29,6 +31,15 @@ RIG_SENDERS = {"Rig", "Plant", "Operator"}
 
 class ReplayError(ValueError):
     """A run folder that cannot be replayed; the message names the file and why."""
+
+
+class ReplayAborted(RuntimeError):
+    """The replay over a bus could not finish: no DUT joined, it stopped answering, or the bus went away; `steps`:
+    the steps it made (0: no DUT joined)."""
+
+    def __init__(self, message: str, steps: int):
+        super().__init__(message)
+        self.steps = steps
 
 
 class _ReplayBus(QueuedEndpoint):
@@ -44,10 +55,12 @@ class _ReplayBus(QueuedEndpoint):
 
 @dataclass
 class Decisions:
-    """A DUT's decisions over a run: its contact events, and its command payload per answered SYNC time."""
+    """A DUT's decisions over a run: its contact events, its command payload per answered SYNC time, and the SYNC
+    times it answered (a DUT on a bus may answer a SYNC without a command, or, late, not within the run)."""
 
     events: list[tuple[str, float, float]] = field(default_factory=list)     # (detector, time [s], magnitude)
     commands: dict[int, bytes] = field(default_factory=dict)                 # SYNC time [ns] -> command payload
+    answered: set[int] | None = field(default_factory=set)     # SYNC times [ns] answered; None: every step
 
 
 @dataclass
@@ -60,13 +73,25 @@ class ReplayComparison:
     command_steps: int                     # steps with a command in both
     command_steps_differing: int
     first_differing_command_s: float | None
+    unanswered_in_run: int = 0             # SYNCs the run's DUT did not answer within the run (late: timing, not a
+    unanswered_in_replay: int = 0          # decision); SYNCs answered in the run but not in the replay
+    against: str = ""                      # the DUT replayed against: a node in process, or the bus and its Version
+    dut_version: str | None = None         # over a bus: the Version the replayed DUT joined with
+    run_dut_version: str | None = None     # the Version the run's DUT joined with (result.json), if it had one
+
+    @property
+    def same_dut(self) -> bool | None:
+        """Over a bus: whether the DUT that answered the replay announced the run's DUT's Version."""
+        if self.dut_version is None or self.run_dut_version is None:
+            return None
+        return self.dut_version == self.run_dut_version
 
     @property
     def differences(self) -> int:
         return len(self.only_realtime) + len(self.only_lockstep) + self.command_steps_differing
 
     def as_dict(self) -> dict[str, Any]:
-        return {**asdict(self), "differences": self.differences}
+        return {**asdict(self), "differences": self.differences, "same_dut": self.same_dut}
 
     def measurements(self) -> dict[str, float]:
         return {"replay.event_differences": float(len(self.only_realtime) + len(self.only_lockstep)),
@@ -110,12 +135,16 @@ def logged_decisions(messages: list[can.Message], contract: str, command_ids: fr
         elif frame_id == convention.heartbeat.frame_id:
             heartbeat = convention.decode_heartbeat(data)
             answered = _answered(unanswered, heartbeat.sync_counter) if heartbeat.ready else None
-            if order == "send" and answered is not None and first is not None:
-                decisions.commands.setdefault(answered, first)
+            if order == "send" and answered is not None:
+                decisions.answered.add(answered)
+                if first is not None:
+                    decisions.commands.setdefault(answered, first)
             first = None
         else:
             assembler.feed(frame_id, data)
     decisions.events = [(e.detector, e.time_ns / 1e9, e.magnitude) for e in assembler.events]
+    if order == "wire":
+        decisions.answered = None                 # in process the DUT steps every step, a SYNC lost or not
     return decisions
 
 
@@ -174,6 +203,7 @@ def replayed_decisions(steps, contract: str, command_ids: frozenset[int], node, 
         bus.rx.extend(frames)
         bus.sent.clear()
         node.step(t_ns + phase_ns)
+        decisions.answered.add(t_ns)
         count += 1
         commands = [bytes(m.data) for m in bus.sent if m.arbitration_id in command_ids]
         if commands:
@@ -185,8 +215,10 @@ def replayed_decisions(steps, contract: str, command_ids: frozenset[int], node, 
 
 
 def compare(realtime: Decisions, lockstep: Decisions, steps: int, last_ns: int) -> ReplayComparison:
-    """Events matched one to one (one detector, within TIME_MATCH_S, the same magnitude); commands step by step, a
-    step with a command on one side only differing too (but the run's last, whose command a log may lack)."""
+    """Events matched one to one (one detector, within TIME_MATCH_S, the same magnitude); commands step by step over
+    the steps both answered, a step with a command on one side only differing too (but the run's last, whose
+    command a log may lack). A SYNC answered on one side only is counted apart: the DUT answered it too late for
+    the run (its timing, which the run's measurements judge), or the replay's DUT did not answer it."""
     def unmatched(ours, theirs):
         left, out = list(theirs), []
         for detector, t, magnitude in ours:
@@ -198,27 +230,45 @@ def compare(realtime: Decisions, lockstep: Decisions, steps: int, last_ns: int) 
                 del left[match]
         return out
 
-    compared = sorted((set(realtime.commands) | set(lockstep.commands)) - {last_ns})
+    steps_seen = {*realtime.commands, *lockstep.commands, *(realtime.answered or ()), *(lockstep.answered or ())}
+    in_run = steps_seen if realtime.answered is None else realtime.answered
+    in_replay = steps_seen if lockstep.answered is None else lockstep.answered
+    both = in_run & in_replay
+    compared = sorted(((set(realtime.commands) | set(lockstep.commands)) & both) - {last_ns})
     differing = [t for t in compared if realtime.commands.get(t) != lockstep.commands.get(t)]
     return ReplayComparison(steps, len(realtime.events), len(lockstep.events),
                             unmatched(realtime.events, lockstep.events), unmatched(lockstep.events, realtime.events),
-                            len(compared), len(differing), differing[0] / 1e9 if differing else None)
+                            len(compared), len(differing), differing[0] / 1e9 if differing else None,
+                            len(in_replay - in_run - {last_ns}), len(in_run - in_replay - {last_ns}))
 
 
-def replay_run(folder: Path, loaded) -> ReplayComparison:
-    """Replay the run in `folder` (its CAN log) against the plan's DUT node — the robot's production node for an
-    external DUT, which stands in for it — built in this process from the plan's preset and config, and compare
-    its decisions with those in the log."""
-    from harness.dut_loader import DutLoadError, load_dut_class
+@dataclass
+class _RunLog:
+    """What a replay needs of a run: the frames of its main bus, the contract, the DUT's command ids, the log's
+    order and the plan's step and DUT phase [ns]."""
 
+    folder: Path
+    messages: list[can.Message]
+    contract: str
+    command_ids: frozenset[int]
+    order: str
+    step_ns: int
+    phase_ns: int
+    steps: int
+
+    def rig_steps(self):
+        return rig_steps(self.messages, self.contract, self.order, self.step_ns, self.steps, self.phase_ns)
+
+    def logged(self) -> Decisions:
+        return logged_decisions(self.messages, self.contract, self.command_ids, self.order, self.phase_ns)
+
+
+def _read_run(folder: Path, loaded, needs_node: bool) -> _RunLog:
     log = next((folder / name for name in ("can.blf", "can.log", "can.asc") if (folder / name).is_file()), None)
     if log is None:
         raise ReplayError(f"{folder}: no CAN log (can.blf, can.log or can.asc) to replay")
-    if loaded.plan.dut.node == "none" and not _external(folder):
+    if needs_node and loaded.plan.dut.node == "none" and not _run_dut(folder).get("node") == "external":
         raise ReplayError(f"{folder}: the run had no DUT: there are no decisions to replay")
-    node_path = loaded.plan.dut.node if loaded.plan.dut.node not in ("none", "external") else loaded.robot.dut
-    if not node_path:
-        raise ReplayError(f"{folder}: the plan names no DUT node to replay against")
     contract = loaded.robot.contract
     try:
         messages = [m for m in read_log(log) if not m.is_error_frame and m.channel in (None, 0, MAIN_CHANNEL)]
@@ -228,26 +278,86 @@ def replay_run(folder: Path, loaded) -> ReplayComparison:
     sync_id = SyncConvention.for_robot(contract).sync.frame_id
     order = log_order(folder, [m for m in messages if m.arbitration_id in _rig_ids(contract)], sync_id)
     step_ns, phase_ns = round(loaded.plan.plan.step * 1e9), round(loaded.plan.plan.dut_phase * 1e9)
+    return _RunLog(folder, messages, contract, command_ids, order, step_ns, phase_ns,
+                   round(loaded.plan.plan.duration * 1e9 / step_ns))
+
+
+def _compared(run: _RunLog, replayed: Decisions, count: int, **about) -> ReplayComparison:
+    logged = run.logged()
+    comparison = compare(logged, replayed, count, max([*logged.commands, *replayed.commands], default=0))
+    return replace(comparison, run_dut_version=_run_dut(run.folder).get("version"), **about)
+
+
+def replay_run(folder: Path, loaded) -> ReplayComparison:
+    """Replay the run in `folder` (its CAN log) against the plan's DUT node — the robot's production node for an
+    external DUT, which stands in for it — built in this process from the plan's preset and config, and compare
+    its decisions with those in the log."""
+    from harness.dut_loader import DutLoadError, load_dut_class
+
+    run = _read_run(folder, loaded, needs_node=True)
+    node_path = loaded.plan.dut.node if loaded.plan.dut.node not in ("none", "external") else loaded.robot.dut
+    if not node_path:
+        raise ReplayError(f"{folder}: the plan names no DUT node to replay against")
     bus = _ReplayBus()
     try:
         node = load_dut_class(node_path)(bus, None, loaded.plan.dut.preset,
                                          loaded.robot.node_config(node_path, loaded.plan.dut.config))
-        steps = rig_steps(messages, contract, order, step_ns, round(loaded.plan.plan.duration * 1e9 / step_ns),
-                          phase_ns)
-        replayed, count = replayed_decisions(steps, contract, command_ids, node, bus, phase_ns)
+        replayed, count = replayed_decisions(run.rig_steps(), run.contract, run.command_ids, node, bus,
+                                             run.phase_ns)
     except DutLoadError as error:
         raise ReplayError(str(error)) from None
     finally:
         bus.shutdown()
-    logged = logged_decisions(messages, contract, command_ids, order, phase_ns)
-    return compare(logged, replayed, count, max([*logged.commands, *replayed.commands], default=0))
+    stand_in = " (standing in for the run's external DUT)" if loaded.plan.dut.node in ("none", "external") else ""
+    return _compared(run, replayed, count, against=f"{node_path} in process{stand_in}")
 
 
-def _external(folder: Path) -> bool:
+def replay_on_bus(folder: Path, loaded, spec: str, timeout: float) -> ReplayComparison:
+    """Replay the run in `folder` against the DUT on the bus `spec` (a DUT process on the hub, or a controller on
+    a real interface), in lockstep: the DUT joins as for a run (its Version), then each step's logged rig frames go
+    out with the step's SYNC last, and the next step waits for the DUT's heartbeat echoing that SYNC (`timeout`
+    seconds, for the join too). What the DUT sends is read as a run's log is, and compared with the run's."""
+    from buscontract.busspec import BusOpenError
+    from harness.dut_command import dut_bus, dut_command
+    from harness.runner import external_bus_spec
+
+    spec = external_bus_spec(spec, loaded.robot.bus)      # an FD robot's DUT is on the bus as FD
+    run = _read_run(folder, loaded, needs_node=False)
+    sync_id = SyncConvention.for_robot(run.contract).sync.frame_id
+    wire: list[can.Message] = []                    # the replay's own bus, in send order, as a run's log is
     try:
-        return json.loads((folder / "result.json").read_text()).get("dut", {}).get("node") == "external"
+        rig = ExternalRig(spec, run.contract, [wire.append], timeout, dut_command=dut_command(loaded, spec))
+    except BusOpenError as error:
+        raise ReplayError(str(error)) from None
+    count = 0
+    try:
+        version = rig.join()
+        for t_ns, frames in run.rig_steps():
+            rig.now_ns = t_ns
+            syncs = [m for m in frames if m.arbitration_id == sync_id]
+            for message in [m for m in frames if m.arbitration_id != sync_id] + syncs:   # SYNC closes the step
+                rig.send(message)
+            for counter in (rig.convention.decode_sync(bytes(m.data)).counter for m in syncs):
+                rig.wait_for_heartbeat(counter, t_ns)
+                count += 1
+            rig.buses["plant"].drain()              # what arrived is in `wire`; nothing else keeps it
+            rig.observed_frames()
+    except (DutError, BusLost) as error:
+        raise ReplayAborted(f"the replay of {folder} ended after {count} steps: {error}", count) from None
+    finally:
+        rig.close()
+    replayed = logged_decisions(wire, run.contract, run.command_ids, "send", run.phase_ns)
+    return _compared(run, replayed, count, against=f"the DUT on {dut_bus(spec)} (version {version.software_text})",
+                     dut_version=version.software_text)
+
+
+def _run_dut(folder: Path) -> dict[str, Any]:
+    """The run's result.json `dut` block (its node, the Version an external DUT joined with), or {}."""
+    try:
+        dut = json.loads((folder / "result.json").read_text()).get("dut", {})
     except (OSError, ValueError, AttributeError):
-        return False
+        return {}
+    return dut if isinstance(dut, dict) else {}
 
 
 def write_replay(path: Path, comparison: ReplayComparison) -> Path:
@@ -260,22 +370,43 @@ def write_replay(path: Path, comparison: ReplayComparison) -> Path:
 def add_arguments(parser) -> None:
     parser.add_argument("run", metavar="RUN_DIR", help="a run's folder (harness run --out DIR writes DIR/<plan>/)")
     parser.add_argument("--out", metavar="FILE", help="the comparison as JSON (default RUN_DIR/replay.json)")
+    parser.add_argument("--bus", metavar="SPEC", default=None,
+                        help="replay against the DUT on this bus (hub[:HOST:PORT], socketcan:can0, slcan:…), "
+                             "started as for a run; default: the plan's node, built in this process")
+    parser.add_argument("--timeout", type=float, default=30.0, metavar="S",
+                        help="--bus: seconds to wait for the DUT to join, and for each heartbeat (default 30)")
 
 
 def main(args) -> int:
-    """`harness replay RUN_DIR`: exit 0 the DUT decided the same, 1 it decided otherwise, 2 bad input."""
+    """`harness replay RUN_DIR [--bus SPEC]`: exit 0 the DUT decided the same, 1 it decided otherwise, 2 bad
+    input, 3 the replay over the bus could not finish (no DUT joined, it stopped answering, the bus went away)."""
     import sys
 
     from harness.sweep import SweepError, load_run
 
     try:
         run = load_run(args.run)
-        comparison = replay_run(run.folder, run.loaded)
+        comparison = (replay_run(run.folder, run.loaded) if args.bus is None else
+                      replay_on_bus(run.folder, run.loaded, args.bus, args.timeout))
     except (SweepError, ReplayError) as error:
         print(f"harness replay: {error}", file=sys.stderr)
         return 2
+    except ReplayAborted as error:
+        print(f"harness replay: {error}", file=sys.stderr)
+        return 3
     out = write_replay(Path(args.out) if args.out else run.folder, comparison)
-    print(f"{run.loaded.plan.plan.name}: {comparison.steps} steps replayed in lockstep: "
-          f"{len(comparison.only_realtime)} event(s) only in the run, {len(comparison.only_lockstep)} only in the "
-          f"replay, {comparison.command_steps_differing} of {comparison.command_steps} commands differ; {out}")
+    print(f"{run.loaded.plan.plan.name}: {comparison.steps} steps replayed in lockstep against {comparison.against}"
+          f": {len(comparison.only_realtime)} event(s) only in the run, {len(comparison.only_lockstep)} only in the "
+          f"replay, {comparison.command_steps_differing} of {comparison.command_steps} commands differ"
+          f"{_unanswered(comparison)}; {out}")
+    if comparison.same_dut is False:
+        print(f"harness replay: the DUT that answered announced version {comparison.dut_version}, the run's "
+              f"{comparison.run_dut_version}: not the same DUT", file=sys.stderr)
     return 1 if comparison.differences else 0
+
+
+def _unanswered(comparison: ReplayComparison) -> str:
+    parts = [f"{count} SYNC{'s' if count > 1 else ''} answered {where} only" for count, where in
+             ((comparison.unanswered_in_run, "in the replay"), (comparison.unanswered_in_replay, "in the run"))
+             if count]
+    return f" ({', '.join(parts)}: not compared)" if parts else ""

@@ -517,10 +517,7 @@ class Run:
         """A real-time run's pacing and the DUT's answers into `timing`; the timing.* measurements."""
         if self.pacer is None:
             return {}
-        from harness.realtime import lateness_summary
-
-        pacing = {**lateness_summary(self.pacer.lateness_ns[:self.pacer.steps], self.h_ns),
-                  "dropped_deadlines": self.pacer.dropped_deadlines}
+        pacing = self.pacer.summary()
         answers = self._answers().summary() if self.dut_mode != "none" else {}
         settings = self.realtime_settings.as_dict() if self.realtime_settings is not None else {}
         source = ("the wire (frames as stamped on arrival)" if self.rig is not None and self.rig.external else

@@ -1,6 +1,9 @@
-"""Shared fixtures: the plant FMUs are built once per session when missing (a clean clone runs the suite directly)."""
+"""Shared fixtures: the plant FMUs are built once per session when missing (a clean clone runs the suite directly);
+child processes (a hub, DUT processes) that a test starts are killed when it ends."""
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -49,3 +52,36 @@ def _close_lockstep_networks(monkeypatch):
     yield
     for network in made:
         network.close()
+
+
+@pytest.fixture
+def spawn():
+    """`spawn(argv, **popen)`: a child process, killed at the test's end if it is still running."""
+    started: list[subprocess.Popen] = []
+
+    def start(argv: list[str], **popen) -> subprocess.Popen:
+        started.append(subprocess.Popen(argv, **popen))
+        return started[-1]
+
+    yield start
+    for process in started:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+
+
+@pytest.fixture
+def start_hub(spawn):
+    """`start_hub(*options)`: `harness bus hub --port 0` as its own process (it can die as a process does); the
+    process and the port it listens on, read from its first line."""
+
+    def start(*options: str) -> tuple[subprocess.Popen, int]:
+        process = spawn([sys.executable, "-m", "harness.cli", "bus", "hub", "--port", "0", *options],
+                        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        line = process.stdout.readline()
+        if not line.startswith("hub: socketcand on"):
+            process.kill()
+            raise AssertionError(f"hub did not start: {line!r} {process.stderr.read()}")
+        return process, int(line.rsplit(":", 1)[1])
+
+    return start

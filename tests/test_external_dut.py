@@ -23,17 +23,6 @@ PLANS = ROOT / "test_plans" / "tendril"
 STATIC = PLANS / "static-taps-reference.toml"
 
 
-def start_hub() -> tuple[subprocess.Popen, int]:
-    """`harness bus hub` in its own process (so that it can die as a process does)."""
-    process = subprocess.Popen([sys.executable, "-m", "harness.cli", "bus", "hub", "--port", "0"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    line = process.stdout.readline()
-    if not line.startswith("hub: socketcand on"):
-        process.kill()
-        raise AssertionError(f"hub did not start: {line!r} {process.stderr.read()}")
-    return process, int(line.rsplit(":", 1)[1])
-
-
 def test_the_printed_command_names_the_plans_module_preset_and_config():
     loaded = load_plan(PLANS / "static-taps.toml")
     command = shlex.split(dut_command(loaded, "hub"))
@@ -46,29 +35,21 @@ def test_the_printed_command_names_the_plans_module_preset_and_config():
     assert "--preset" not in words                        # the plan names none: the module's default
 
 
-def test_harness_run_prints_the_dut_command_and_the_command_works(tmp_path):
+def test_harness_run_prints_the_dut_command_and_the_command_works(tmp_path, start_hub, spawn):
     """The walk-through: a hub, `harness run --dut external`, and the DUT started with the line it printed."""
-    hub, port = start_hub()
-    dut = None
-    try:
-        run = subprocess.Popen([sys.executable, "-m", "harness.cli", "run", str(STATIC), "--out", str(tmp_path),
-                                "--bus", f"hub:127.0.0.1:{port}", "--dut", "external", "--heartbeat-timeout", "20",
-                                "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
-        first = run.stderr.readline()
-        assert first.startswith("harness run: tendril-static-taps-reference waits for its DUT on "
-                                f"hub:127.0.0.1:{port}; start it with:"), first + run.communicate()[1]
-        command = run.stderr.readline().strip()
-        dut = subprocess.Popen(shlex.split(command) + ["--idle-timeout", "5"], stderr=subprocess.PIPE, text=True,
-                               cwd=tmp_path)
-        stdout, stderr = run.communicate(timeout=120)
-        assert run.returncode == 0, stdout + stderr
-        assert stdout.startswith("PASS  tendril-static-taps-reference")
-        assert dut.wait(timeout=30) == 0, dut.stderr.read()
-    finally:
-        for process in (dut, hub):
-            if process is not None and process.poll() is None:
-                process.kill()
-                process.wait()
+    _, port = start_hub()
+    run = spawn([sys.executable, "-m", "harness.cli", "run", str(STATIC), "--out", str(tmp_path), "--bus",
+                 f"hub:127.0.0.1:{port}", "--dut", "external", "--heartbeat-timeout", "20", "--no-progress"],
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    first = run.stderr.readline()
+    assert first.startswith("harness run: tendril-static-taps-reference waits for its DUT on "
+                            f"hub:127.0.0.1:{port}; start it with:"), first + run.communicate()[1]
+    command = run.stderr.readline().strip()
+    dut = spawn(shlex.split(command) + ["--idle-timeout", "5"], stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    stdout, stderr = run.communicate(timeout=120)
+    assert run.returncode == 0, stdout + stderr
+    assert stdout.startswith("PASS  tendril-static-taps-reference")
+    assert dut.wait(timeout=30) == 0, dut.stderr.read()
 
 
 def dut_thread(bus, factory) -> threading.Thread:
@@ -136,11 +117,11 @@ def test_two_duts_of_one_version_are_found_by_the_doubled_heartbeat():
     assert "was echoed twice" in result.reason and "0.1.0" in result.reason
 
 
-def test_a_hub_that_dies_is_reported_by_the_rig_and_by_the_dut_in_one_line(tmp_path):
+def test_a_hub_that_dies_is_reported_by_the_rig_and_by_the_dut_in_one_line(tmp_path, start_hub, spawn):
     loaded = load_plan(STATIC)
     hub, port = start_hub()
     spec = f"hub:127.0.0.1:{port}"
-    dut = subprocess.Popen(shlex.split(dut_command(loaded, spec)), stderr=subprocess.PIPE, text=True)
+    dut = spawn(shlex.split(dut_command(loaded, spec)), stderr=subprocess.PIPE, text=True)
 
     class KillTheHub:
         def stepped(self, run, n, t_ns):
@@ -150,16 +131,10 @@ def test_a_hub_that_dies_is_reported_by_the_rig_and_by_the_dut_in_one_line(tmp_p
 
     from harness.runner import Run
 
-    try:
-        record = Run(loaded, RunOptions(bus=spec, dut="external", heartbeat_timeout=10.0,
-                                        out_dir=str(tmp_path)), observers=(KillTheHub(),)).execute()
-        assert dut.wait(timeout=30) == 1
-        stderr = dut.stderr.read()
-    finally:
-        for process in (dut, hub):
-            if process.poll() is None:
-                process.kill()
-                process.wait()
+    record = Run(loaded, RunOptions(bus=spec, dut="external", heartbeat_timeout=10.0, out_dir=str(tmp_path)),
+                 observers=(KillTheHub(),)).execute()
+    assert dut.wait(timeout=30) == 1
+    stderr = dut.stderr.read()
     assert record.verdict_error is not None
     assert record.verdict_error.startswith(f"the hub at 127.0.0.1:{port} closed the connection (t = 0.50"), \
         record.verdict_error

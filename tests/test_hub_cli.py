@@ -14,16 +14,6 @@ import pytest
 from harness.bus.recorder import read_log
 
 
-def start_hub(*extra: str) -> tuple[subprocess.Popen, int]:
-    process = subprocess.Popen([sys.executable, "-m", "harness.cli", "bus", "hub", "--port", "0", *extra],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    line = process.stdout.readline()
-    if not line.startswith("hub: socketcand on"):
-        process.kill()
-        raise AssertionError(f"hub did not start: {line!r} {process.stderr.read()}")
-    return process, int(line.rsplit(":", 1)[1])
-
-
 def client(port: int, channel: str = "can0") -> can.BusABC:
     return can.Bus(interface="socketcand", host="127.0.0.1", port=port, channel=channel)
 
@@ -38,7 +28,7 @@ def receive(bus: can.BusABC, n: int, timeout: float = 10.0) -> list[can.Message]
     return got
 
 
-def test_faults_and_recording(tmp_path):
+def test_faults_and_recording(tmp_path, start_hub):
     faults = tmp_path / "faults.toml"
     faults.write_text('[[fault]]\nkind = "silence"\nmessage = "MotorCommand"\n\n'
                       '[[fault]]\nkind = "corrupt"\nmessage = "TendonTensions"\nprobability = 1.0\n')

@@ -74,6 +74,28 @@ def test_after_a_stall_the_pacer_drops_the_lost_deadlines_instead_of_bursting():
     assert (starts[1] - pacer.start_ns) % MS <= 2_000
 
 
+def test_the_pacer_tells_a_late_step_after_its_own_overrun_from_one_the_host_woke_late():
+    clock = FakeClock()
+    oversleep = {3}                            # the host wakes the wait for step 3 2.5 ms late
+
+    def idle(seconds: float) -> None:
+        clock.idle(seconds)
+        if pacer.steps == 3 and oversleep:
+            clock.now += 2_500_000
+            oversleep.clear()
+
+    pacer = Pacer(MS, 8, idle=idle, clock=clock)
+    pacer.start()
+    for n in range(8):
+        pacer.wait(n)
+        clock.now += 3_200_000 if n == 1 else 300_000     # step 1's work ran 3.2 ms, the others 0.3 ms
+    summary = pacer.summary()
+    assert summary["late_steps"] == 2 and summary["late_steps_after_overrun"] == 1     # step 2, not step 3
+    assert pacer.lateness_ns[2] > MS and pacer.lateness_ns[3] > MS
+    assert summary["step_work_max"] == pytest.approx(3.2e-3, abs=5e-6)
+    assert summary["step_work_p50"] == pytest.approx(0.3e-3, abs=5e-6)
+
+
 def test_the_lateness_summary_counts_steps_later_than_one_step():
     lateness = np.array([0, 1_000, 2_000, 3_000, 1_500_000, 40_000] * 100, dtype=np.int64)
     summary = lateness_summary(lateness, MS)
@@ -186,75 +208,54 @@ id = "REQ-SAF-04"
 """
 
 
-def start_hub() -> tuple[subprocess.Popen, int]:
-    process = subprocess.Popen([sys.executable, "-m", "harness.cli", "bus", "hub", "--port", "0", "--realtime"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    line = process.stdout.readline()
-    if not line.startswith("hub: socketcand on"):
-        process.kill()
-        raise AssertionError(f"hub did not start: {line!r}")
-    return process, int(line.rsplit(":", 1)[1])
-
-
-def test_an_acceptance_run_against_a_dut_process_writes_a_pack_that_verifies(tmp_path):
+def test_an_acceptance_run_against_a_dut_process_writes_a_pack_that_verifies(tmp_path, start_hub, spawn):
+    """The DUT process serves the run and then its replay: the log fed back to it over the hub in lockstep."""
     plan = tmp_path / "hub-acceptance.toml"
     plan.write_text(ACCEPTANCE)
-    hub, port = start_hub()
+    _, port = start_hub("--realtime")
     bus = f"hub:127.0.0.1:{port}"
-    dut = subprocess.Popen([sys.executable, "-m", "contact.continuum", "--bus", bus, "--preset", "tuned-moving",
-                            "--idle-timeout", "5", "--realtime"], stderr=subprocess.PIPE, text=True)
-    try:
-        pack = tmp_path / "pack.zip"
-        accepted = subprocess.run([sys.executable, "-m", "harness.cli", "acceptance", str(plan), "--dut", "external",
-                                   "--bus", bus, "--heartbeat-timeout", "30", "--out", str(pack), "--no-progress"],
-                                  capture_output=True, text=True, cwd=ROOT, timeout=120)
-        assert accepted.returncode == 0, accepted.stdout + accepted.stderr
-        verified = subprocess.run([sys.executable, "-m", "harness.cli", "acceptance", "verify", str(pack)],
-                                  capture_output=True, text=True, timeout=60)
-        assert verified.returncode == 0 and verified.stdout.startswith("OK: "), verified.stdout + verified.stderr
-        with zipfile.ZipFile(pack) as archive:
-            result = json.loads(archive.read("runs/hub-acceptance/result.json"))
-            provenance = json.loads(archive.read("provenance.json"))
-            requirements = json.loads(archive.read("requirements.json"))
-            replay = json.loads(archive.read("runs/hub-acceptance/replay.json"))
-            index = archive.read("index.html").decode()
-        measured = {m["name"]: m["value"] for m in result["measurements"]}
-        assert measured["timing.sync_command_latency_p50"] > 0 and result["timing"]["answered_steps"] > 1500
-        assert result["dut"]["version"] and provenance["dut_versions"] == [result["dut"]["version"]]
-        assert {r["requirement"] for r in requirements["requirements"]} == {"REQ-SAF-02", "REQ-SAF-04"}
-        # the log replayed in lockstep against the same node: every step, every answered command compared
-        assert replay["steps"] == 2000 and replay["command_steps"] >= 1990 and "Real time against lockstep" in index
-        assert replay["differences"] == 0, replay      # a DUT process steps on SYNC: its decisions are lockstep's
-        assert dut.wait(timeout=30) == 0, dut.stderr.read()
-    finally:
-        for process in (dut, hub):
-            if process.poll() is None:
-                process.kill()
-                process.wait()
+    dut = spawn([sys.executable, "-m", "contact.continuum", "--bus", bus, "--preset", "tuned-moving", "--runs", "2",
+                 "--idle-timeout", "2", "--realtime"], stderr=subprocess.PIPE, text=True)
+    pack = tmp_path / "pack.zip"
+    accepted = subprocess.run([sys.executable, "-m", "harness.cli", "acceptance", str(plan), "--dut", "external",
+                               "--bus", bus, "--heartbeat-timeout", "30", "--out", str(pack), "--no-progress"],
+                              capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert accepted.returncode == 0, accepted.stdout + accepted.stderr
+    assert "takes `--runs 2`" in accepted.stderr
+    verified = subprocess.run([sys.executable, "-m", "harness.cli", "acceptance", "verify", str(pack)],
+                              capture_output=True, text=True, timeout=60)
+    assert verified.returncode == 0 and verified.stdout.startswith("OK: "), verified.stdout + verified.stderr
+    with zipfile.ZipFile(pack) as archive:
+        result = json.loads(archive.read("runs/hub-acceptance/result.json"))
+        provenance = json.loads(archive.read("provenance.json"))
+        requirements = json.loads(archive.read("requirements.json"))
+        replay = json.loads(archive.read("runs/hub-acceptance/replay.json"))
+        index = archive.read("index.html").decode()
+    measured = {m["name"]: m["value"] for m in result["measurements"]}
+    assert measured["timing.sync_command_latency_p50"] > 0 and result["timing"]["answered_steps"] > 1500
+    assert result["dut"]["version"] and provenance["dut_versions"] == [result["dut"]["version"]]
+    assert {r["requirement"] for r in requirements["requirements"]} == {"REQ-SAF-02", "REQ-SAF-04"}
+    # the log replayed in lockstep against the same DUT process: every step, every answered command compared
+    assert replay["against"].startswith(f"the DUT on {bus}") and replay["same_dut"] is True
+    assert replay["steps"] == 2000 and replay["command_steps"] >= 1990 and "Real time against lockstep" in index
+    assert replay["differences"] == 0, replay      # a DUT process steps on SYNC: its decisions are lockstep's
+    assert dut.wait(timeout=30) == 0, dut.stderr.read()
 
 
-def test_the_same_plan_runs_in_real_time_through_an_slcan_adapter(tmp_path):
+def test_the_same_plan_runs_in_real_time_through_an_slcan_adapter(tmp_path, start_hub, spawn):
     """The hub's SLCAN pty stands in for a USB adapter: the rig on `slcan:` (python-can's stock client, pyserial),
     the DUT process on the hub; only --bus differs from a run on the hub."""
     plan = tmp_path / "slcan.toml"
     plan.write_text(ACCEPTANCE.replace('name = "hub-acceptance"', 'name = "slcan-acceptance"'))
-    hub = subprocess.Popen([sys.executable, "-m", "harness.cli", "bus", "hub", "--port", "0", "--slcan"],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    port = int(hub.stdout.readline().rsplit(":", 1)[1])
+    hub, port = start_hub("--slcan")
     pty = hub.stdout.readline().split(": ", 1)[1].strip()
-    dut = subprocess.Popen([sys.executable, "-m", "contact.continuum", "--bus", f"hub:127.0.0.1:{port}", "--preset",
-                            "tuned-moving", "--idle-timeout", "5", "--realtime"], stderr=subprocess.PIPE, text=True)
-    try:
-        ran = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(plan), "--dut", "external", "--bus",
-                              f"slcan:{pty}?bitrate=1000000", "--heartbeat-timeout", "30", "--out", str(tmp_path),
-                              "--no-progress"], capture_output=True, text=True, cwd=ROOT, timeout=120)
-        result = json.loads((tmp_path / "slcan-acceptance" / "result.json").read_text())
-        assert ran.returncode in (0, 1), ran.stdout + ran.stderr          # judged, not an error
-        measured = {m["name"]: m["value"] for m in result["measurements"]}
-        assert measured["safety.estops"] == 1 and measured["safety.watchdog_trips"] >= 1
-        assert result["timing"]["answered_steps"] > 1500 and result["dut"]["version"]
-    finally:
-        for process in (dut, hub):
-            if process.poll() is None:
-                process.kill()
-                process.wait()
+    spawn([sys.executable, "-m", "contact.continuum", "--bus", f"hub:127.0.0.1:{port}", "--preset", "tuned-moving",
+           "--idle-timeout", "5", "--realtime"], stderr=subprocess.PIPE, text=True)
+    ran = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(plan), "--dut", "external", "--bus",
+                          f"slcan:{pty}?bitrate=1000000", "--heartbeat-timeout", "30", "--out", str(tmp_path),
+                          "--no-progress"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    result = json.loads((tmp_path / "slcan-acceptance" / "result.json").read_text())
+    assert ran.returncode in (0, 1), ran.stdout + ran.stderr          # judged, not an error
+    measured = {m["name"]: m["value"] for m in result["measurements"]}
+    assert measured["safety.estops"] == 1 and measured["safety.watchdog_trips"] >= 1
+    assert result["timing"]["answered_steps"] > 1500 and result["dut"]["version"]

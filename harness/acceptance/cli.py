@@ -40,8 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=None, help="override every plan's seed")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-replay", action="store_true",
-                        help="do not replay each run's CAN log in lockstep against the plan's DUT node (the pack "
-                             "then shows no real-time/lockstep comparison)")
+                        help="do not replay each run's CAN log in lockstep against the same DUT (the plan's node, "
+                             "or with --dut external the DUT on --bus, which then serves one run per plan and one "
+                             "replay per plan); the pack then shows no real-time/lockstep comparison")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -79,6 +80,10 @@ def _accept(args: argparse.Namespace, interrupts) -> int:
     except run_cli.BAD_INPUT as error:
         print(f"{PROG}: {error}", file=sys.stderr)
         return 2
+    if args.dut == "external":
+        served = len(args.plans) * (1 if args.no_replay else 2)
+        print(f"{PROG}: a DUT process serving these runs{'' if args.no_replay else ' and their lockstep replays'} "
+              f"takes `--runs {served}`", file=sys.stderr, flush=True)
     with _run_folder(args.runs, out) as runs:
         options = replace(options, out_dir=str(runs))
         code, ran = run_cli.run_plans(args, options, interrupts, runs, prog=PROG)
@@ -94,33 +99,44 @@ def _accept(args: argparse.Namespace, interrupts) -> int:
 
         with interrupts.shielded():
             if not args.no_replay:
-                _replay(ran, runs)
+                _replay(ran, runs, args)
             write_pack([runs / result.plan for result in results], out, _provenance(args, results))
         print(f"{PROG}: wrote {out} ({len(results)} plan{'s' if len(results) > 1 else ''}); check it with "
               f"`{PROG} verify {out}`")
         return code
 
 
-def _replay(ran: list, runs: Path) -> None:
-    """Each run's CAN log replayed in lockstep against the plan's DUT node (harness.replay), into replay.json; a
-    run that cannot be replayed says why on stderr and goes into the pack without one."""
-    from harness.replay import ReplayError, replay_run, write_replay
+def _replay(ran: list, runs: Path, args: argparse.Namespace) -> None:
+    """Each run's CAN log replayed in lockstep against the same DUT (harness.replay), into replay.json: the plan's
+    node in this process, or with `--dut external` the DUT on the bus, which joins each replay as it joined each
+    run. A run that cannot be replayed says why on stderr and goes into the pack without one."""
+    from harness.replay import ReplayAborted, ReplayError, replay_on_bus, replay_run, write_replay
 
-    for loaded, result in ran:
-        if result.verdict == "error":
-            continue
+    judged = [(loaded, result) for loaded, result in ran if result.verdict != "error"]
+    for index, (loaded, result) in enumerate(judged):
         try:
-            comparison = replay_run(runs / result.plan, loaded)
+            comparison = (replay_on_bus(runs / result.plan, loaded, args.bus, args.heartbeat_timeout)
+                          if args.dut == "external" else replay_run(runs / result.plan, loaded))
         except ReplayError as error:
             print(f"{PROG}: no replay: {error}", file=sys.stderr)
+            continue
+        except ReplayAborted as error:
+            print(f"{PROG}: no replay: {error}", file=sys.stderr)
+            if error.steps == 0:          # no DUT joins: the others would wait as long for nothing
+                left = len(judged) - index - 1
+                print(f"{PROG}: a DUT process serves a run and a replay per plan: start it with "
+                      f"`--runs {2 * len(ran)}`, or pack with --no-replay"
+                      + (f" ({left} more replay{'s' if left > 1 else ''} not tried)" if left else ""),
+                      file=sys.stderr)
+                return
             continue
         except Exception as error:         # the DUT node raised: the runs are evidence still, the pack goes on
             print(f"{PROG}: no replay of {result.plan}: the node failed: {type(error).__name__}: {error}",
                   file=sys.stderr)
             continue
         write_replay(runs / result.plan, comparison)
-        print(f"{PROG}: {result.plan} replayed in lockstep: {comparison.differences} difference"
-              f"{'' if comparison.differences == 1 else 's'} in {comparison.steps} steps", flush=True)
+        print(f"{PROG}: {result.plan} replayed in lockstep against {comparison.against}: {comparison.differences} "
+              f"difference{'' if comparison.differences == 1 else 's'} in {comparison.steps} steps", flush=True)
 
 
 class _run_folder:

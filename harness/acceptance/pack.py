@@ -171,17 +171,31 @@ def _replay_section(runs: list[_Run]) -> str:
                   for where, key in (("real time only", "only_realtime"), ("lockstep only", "only_lockstep"))
                   for e in replay.get(key, [])]
         first = replay.get("first_differing_command_s")
-        rows.append(f"<tr><td>{html.escape(run.plan)}</td><td>{replay.get('steps')}</td>"
+        against = str(replay.get("against") or "the plan's node, in process")
+        if replay.get("same_dut") is False:
+            against += f" — not the run's DUT (version {replay.get('run_dut_version')})"
+        rows.append(f"<tr><td>{html.escape(run.plan)}</td><td>{html.escape(against)}</td><td>{replay.get('steps')}</td>"
                     f"<td>{replay.get('realtime_events')} / {replay.get('lockstep_events')}</td>"
                     f"<td>{replay.get('command_steps_differing')} of {replay.get('command_steps')}"
-                    f"{'' if first is None else f' (first at {first:.3f} s)'}</td>"
+                    f"{'' if first is None else f' (first at {first:.3f} s)'}"
+                    f"{_unanswered(replay)}</td>"
                     f"<td>{'; '.join(events[:20]) or 'none'}{' …' if len(events) > 20 else ''}</td></tr>")
     if not rows:
         return ""
     return ("<h2>Real time against lockstep</h2><p>Each run's CAN log replayed in lockstep against the same DUT "
-            "node, built afresh: the steps where its commands, and the contact events it reported, differ.</p>"
-            "<table><tr><th>plan</th><th>steps</th><th>events (real time / lockstep)</th>"
+            "(the DUT process or controller on the bus, which joins the replay as it joined the run, or the plan's "
+            "node built afresh in process): the steps where its commands, and the contact events it reported, "
+            "differ.</p><table><tr><th>plan</th><th>replayed against</th><th>steps</th>"
+            "<th>events (real time / lockstep)</th>"
             "<th>commands differing</th><th>events in one only</th></tr>" + "".join(rows) + "</table>")
+
+
+def _unanswered(replay: dict[str, Any]) -> str:
+    """The SYNCs one side did not answer (the run's DUT too late for the run): not compared, but shown."""
+    late, lost = replay.get("unanswered_in_run") or 0, replay.get("unanswered_in_replay") or 0
+    parts = [text for count, text in ((late, f"{late} answered too late for the run"),
+                                      (lost, f"{lost} unanswered in the replay")) if count]
+    return f"; {', '.join(parts)}" if parts else ""
 
 
 def _plans_table(runs: list[_Run]) -> str:
