@@ -36,6 +36,9 @@ bend = 0.6
 period = 4.0
 
 {impacts}
+[safety]
+on_watchdog = "continue"     # a late DUT's watchdog trip does not cut a round short: both loops run as long
+
 [dut]
 node = "contact.continuum:ContinuumNode"
 preset = "tuned-moving"
@@ -101,7 +104,8 @@ def main() -> None:
                       f" p99 {timing['sync_command_latency_p99'] * 1e6:.0f} µs", flush=True)
                 print(f"{'':28s} step work p50 {timing['step_work_p50'] * 1e6:.0f} µs p99 "
                       f"{timing['step_work_p99'] * 1e6:.0f} µs max {timing['step_work_max'] * 1e3:.3f} ms; late "
-                      f"after the step before overran: {timing['late_steps_after_overrun']}", flush=True)
+                      f"steps the rig's (its work overran on the CPU) {timing['late_steps_rig']}, the host's "
+                      f"{timing['late_steps_host']}", flush=True)
     finally:
         for process in (dut, hub):
             process.kill()
@@ -114,10 +118,11 @@ def main() -> None:
     print(f"{'rig + DUT over hub':28s} p99 per round {', '.join(f'{p * 1e6:.2f}' for p in p99s)} µs; "
           f"late {late} (bare {pooled['late_steps']}); max {max(t['lateness_max'] for t in rig) * 1e3:.3f} ms")
     print(f"rig p99 − bare p99: {(max(p99s) - pooled['lateness_p99']) * 1e6:+.2f} µs (the worst round; target ≤ 20)")
-    overran = sum(t["late_steps_after_overrun"] for t in rig)
-    print(f"the rig's late steps: {overran} after its own step overran, {late - overran} late out of the wait (the "
-          f"host's, as all of the bare loop's); its step work p99 {max(t['step_work_p99'] for t in rig) * 1e6:.0f} µs "
-          f"(worst round), max {max(t['step_work_max'] for t in rig) * 1e3:.3f} ms")
+    own = sum(t["late_steps_rig"] for t in rig)
+    print(f"the rig's late steps: {own} after its own work overran on the CPU, {late - own} the host's (a wake-up, "
+          f"a spin or the work delayed, as all of the bare loop's); its step work p99 "
+          f"{max(t['step_work_p99'] for t in rig) * 1e6:.0f} µs (worst round), max "
+          f"{max(t['step_work_max'] for t in rig) * 1e3:.3f} ms")
     print(f"SYNC → command over the hub: p50 {np.median([a[0] for a in answers]) * 1e6:.0f} µs, "
           f"p99 {max(a[1] for a in answers) * 1e6:.0f} µs (the worst round)")
     settings = rig[-1].get("realtime", {})

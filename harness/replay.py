@@ -22,7 +22,7 @@ from buscontract.sync import SyncConvention
 from harness.bus.recorder import read_log
 from harness.bus.vtime import virtual_ns_of
 from harness.json_values import json_safe as _finite
-from harness.rigbus import BusLost, DutError, ExternalRig, QueuedEndpoint
+from harness.rigbus import BusLost, DutError, DutRefused, ExternalRig, QueuedEndpoint
 
 MAIN_CHANNEL = 1
 TIME_MATCH_S = 0.0015        # two detections of one detector within 1.5 ms are one decision (a step and a half)
@@ -34,12 +34,12 @@ class ReplayError(ValueError):
 
 
 class ReplayAborted(RuntimeError):
-    """The replay over a bus could not finish: no DUT joined, it stopped answering, or the bus went away; `steps`:
-    the steps it made (0: no DUT joined)."""
+    """The replay over a bus could not finish: no DUT joined (`joined` False), it stopped answering, a second one
+    answered, or the bus went away; `steps`: the steps it made."""
 
-    def __init__(self, message: str, steps: int):
+    def __init__(self, message: str, steps: int, joined: bool):
         super().__init__(message)
-        self.steps = steps
+        self.steps, self.joined = steps, joined
 
 
 class _ReplayBus(QueuedEndpoint):
@@ -73,8 +73,8 @@ class ReplayComparison:
     command_steps: int                     # steps with a command in both
     command_steps_differing: int
     first_differing_command_s: float | None
-    unanswered_in_run: int = 0             # SYNCs the run's DUT did not answer within the run (late: timing, not a
-    unanswered_in_replay: int = 0          # decision); SYNCs answered in the run but not in the replay
+    unanswered_in_run: int = 0             # SYNCs the run's DUT did not answer within the run (late or skipped:
+    unanswered_in_replay: int = 0          # timing, not decisions); SYNCs answered in the run, not in the replay
     against: str = ""                      # the DUT replayed against: a node in process, or the bus and its Version
     dut_version: str | None = None         # over a bus: the Version the replayed DUT joined with
     run_dut_version: str | None = None     # the Version the run's DUT joined with (result.json), if it had one
@@ -263,11 +263,11 @@ class _RunLog:
         return logged_decisions(self.messages, self.contract, self.command_ids, self.order, self.phase_ns)
 
 
-def _read_run(folder: Path, loaded, needs_node: bool) -> _RunLog:
+def _read_run(folder: Path, loaded) -> _RunLog:
     log = next((folder / name for name in ("can.blf", "can.log", "can.asc") if (folder / name).is_file()), None)
     if log is None:
         raise ReplayError(f"{folder}: no CAN log (can.blf, can.log or can.asc) to replay")
-    if needs_node and loaded.plan.dut.node == "none" and not _run_dut(folder).get("node") == "external":
+    if loaded.plan.dut.node == "none" and not _run_dut(folder).get("node") == "external":
         raise ReplayError(f"{folder}: the run had no DUT: there are no decisions to replay")
     contract = loaded.robot.contract
     try:
@@ -283,9 +283,10 @@ def _read_run(folder: Path, loaded, needs_node: bool) -> _RunLog:
 
 
 def _compared(run: _RunLog, replayed: Decisions, count: int, **about) -> ReplayComparison:
-    logged = run.logged()
+    logged, dut = run.logged(), _run_dut(run.folder)
     comparison = compare(logged, replayed, count, max([*logged.commands, *replayed.commands], default=0))
-    return replace(comparison, run_dut_version=_run_dut(run.folder).get("version"), **about)
+    announced = dut.get("version") if dut.get("node") == "external" else None    # a Version frame's software text
+    return replace(comparison, run_dut_version=announced, **about)
 
 
 def replay_run(folder: Path, loaded) -> ReplayComparison:
@@ -294,7 +295,7 @@ def replay_run(folder: Path, loaded) -> ReplayComparison:
     its decisions with those in the log."""
     from harness.dut_loader import DutLoadError, load_dut_class
 
-    run = _read_run(folder, loaded, needs_node=True)
+    run = _read_run(folder, loaded)
     node_path = loaded.plan.dut.node if loaded.plan.dut.node not in ("none", "external") else loaded.robot.dut
     if not node_path:
         raise ReplayError(f"{folder}: the plan names no DUT node to replay against")
@@ -315,40 +316,69 @@ def replay_run(folder: Path, loaded) -> ReplayComparison:
 def replay_on_bus(folder: Path, loaded, spec: str, timeout: float) -> ReplayComparison:
     """Replay the run in `folder` against the DUT on the bus `spec` (a DUT process on the hub, or a controller on
     a real interface), in lockstep: the DUT joins as for a run (its Version), then each step's logged rig frames go
-    out with the step's SYNC last, and the next step waits for the DUT's heartbeat echoing that SYNC (`timeout`
-    seconds, for the join too). What the DUT sends is read as a run's log is, and compared with the run's."""
+    out, SYNC last, and each SYNC waits for the DUT's heartbeat echoing it (`timeout` seconds, for the join too).
+    What the DUT sends is read as a run's log is, and compared with the run's."""
     from buscontract.busspec import BusOpenError
     from harness.dut_command import dut_bus, dut_command
     from harness.runner import external_bus_spec
 
-    spec = external_bus_spec(spec, loaded.robot.bus)      # an FD robot's DUT is on the bus as FD
-    run = _read_run(folder, loaded, needs_node=False)
-    sync_id = SyncConvention.for_robot(run.contract).sync.frame_id
+    run = _read_run(folder, loaded)
+    if run.order != "send":
+        raise ReplayError(f"{folder}: the run's DUT was in the rig's process (its log is the lockstep bus's, in "
+                          f"wire order): a DUT on a bus would step on the same frames in another order; replay it "
+                          f"without --bus, or run the plan against the DUT on the bus (--dut external)")
     wire: list[can.Message] = []                    # the replay's own bus, in send order, as a run's log is
     try:
-        rig = ExternalRig(spec, run.contract, [wire.append], timeout, dut_command=dut_command(loaded, spec))
-    except BusOpenError as error:
+        spec = external_bus_spec(spec, loaded.robot.bus)      # an FD robot's DUT is on the bus as FD
+        rig = ExternalRig(spec, run.contract, [lambda m: m.is_error_frame or wire.append(m)], timeout,
+                          dut_command=dut_command(loaded, spec))
+    except (BusOpenError, ValueError) as error:       # their messages name the spec
         raise ReplayError(str(error)) from None
-    count = 0
+    driver = _LockstepDriver(rig, SyncConvention.for_robot(run.contract).sync.frame_id)
     try:
         version = rig.join()
-        for t_ns, frames in run.rig_steps():
-            rig.now_ns = t_ns
-            syncs = [m for m in frames if m.arbitration_id == sync_id]
-            for message in [m for m in frames if m.arbitration_id != sync_id] + syncs:   # SYNC closes the step
-                rig.send(message)
-            for counter in (rig.convention.decode_sync(bytes(m.data)).counter for m in syncs):
-                rig.wait_for_heartbeat(counter, t_ns)
-                count += 1
-            rig.buses["plant"].drain()              # what arrived is in `wire`; nothing else keeps it
-            rig.observed_frames()
+        driver.drive(run.rig_steps())
+    except DutRefused as error:
+        raise ReplayError(str(error)) from None
     except (DutError, BusLost) as error:
-        raise ReplayAborted(f"the replay of {folder} ended after {count} steps: {error}", count) from None
+        raise ReplayAborted(f"the replay of {folder} ended after {driver.steps} steps: {error}", driver.steps,
+                            joined=rig.dut_version is not None) from None
+    except ValueError as error:                 # a logged frame this bus cannot carry (an FD frame on classic CAN)
+        raise ReplayError(f"{folder}: a logged frame cannot go out on {spec}: {error}") from None
     finally:
         rig.close()
     replayed = logged_decisions(wire, run.contract, run.command_ids, "send", run.phase_ns)
-    return _compared(run, replayed, count, against=f"the DUT on {dut_bus(spec)} (version {version.software_text})",
-                     dut_version=version.software_text)
+    return _compared(run, replayed, driver.steps, dut_version=version.software_text,
+                     against=f"the DUT on {dut_bus(spec)} (version {version.software_text})")
+
+
+class _LockstepDriver:
+    """Steps a DUT on a bus through a run's logged steps: a step's frames go out with its SYNC last; each SYNC is
+    one step of the DUT, which the driver waits for (its heartbeat) before it sends anything more."""
+
+    def __init__(self, rig: ExternalRig, sync_id: int):
+        self.rig, self.sync_id = rig, sync_id
+        self.steps = 0
+
+    def drive(self, steps) -> None:
+        rig = self.rig
+        for t_ns, frames in steps:
+            rig.now_ns = t_ns
+            syncs = [m for m in frames if m.arbitration_id == self.sync_id]
+            for message in [m for m in frames if m.arbitration_id != self.sync_id] + syncs:
+                rig.send(_fresh(message))
+                if message.arbitration_id == self.sync_id:
+                    rig.wait_for_heartbeat(rig.convention.decode_sync(bytes(message.data)).counter, t_ns)
+                    self.steps += 1
+            rig.buses["plant"].drain()              # what arrived is in the replay's log; nothing else keeps it
+            rig.observed_frames()
+
+
+def _fresh(logged: can.Message) -> can.Message:
+    """A logged frame to send again: its id, payload and format, not the log's stamp, channel or direction."""
+    return can.Message(arbitration_id=logged.arbitration_id, is_extended_id=logged.is_extended_id,
+                       is_fd=logged.is_fd, bitrate_switch=logged.bitrate_switch, data=bytes(logged.data),
+                       check=False)
 
 
 def _run_dut(folder: Path) -> dict[str, Any]:
@@ -379,7 +409,8 @@ def add_arguments(parser) -> None:
 
 def main(args) -> int:
     """`harness replay RUN_DIR [--bus SPEC]`: exit 0 the DUT decided the same, 1 it decided otherwise, 2 bad
-    input, 3 the replay over the bus could not finish (no DUT joined, it stopped answering, the bus went away)."""
+    input (a DUT of another contract major version among it), 3 the replay over the bus could not finish (no DUT
+    joined, it stopped answering, a second DUT answered, the bus went away)."""
     import sys
 
     from harness.sweep import SweepError, load_run

@@ -74,25 +74,28 @@ def test_after_a_stall_the_pacer_drops_the_lost_deadlines_instead_of_bursting():
     assert (starts[1] - pacer.start_ns) % MS <= 2_000
 
 
-def test_the_pacer_tells_a_late_step_after_its_own_overrun_from_one_the_host_woke_late():
-    clock = FakeClock()
-    oversleep = {3}                            # the host wakes the wait for step 3 2.5 ms late
+def test_the_pacer_tells_the_rigs_late_steps_from_the_hosts():
+    """Late after the rig's work overran on the CPU: the rig's. Late out of the wait, or after work the host
+    stretched (the wall time ran on, the thread's CPU time did not): the host's."""
+    clock, cpu = FakeClock(), {"off": 0}          # the thread's CPU time: the wall time minus idling and theft
 
     def idle(seconds: float) -> None:
         clock.idle(seconds)
-        if pacer.steps == 3 and oversleep:
-            clock.now += 2_500_000
-            oversleep.clear()
+        cpu["off"] += round(seconds * 1e9) + (2_500_000 if pacer.steps == 3 else 0)
+        clock.now += 2_500_000 if pacer.steps == 3 else 0          # the host wakes the wait for step 3 late
 
-    pacer = Pacer(MS, 8, idle=idle, clock=clock)
+    pacer = Pacer(MS, 10, idle=idle, clock=clock, cpu_clock=lambda: clock.now - cpu["off"])
     pacer.start()
-    for n in range(8):
+    for n in range(10):
         pacer.wait(n)
-        clock.now += 3_200_000 if n == 1 else 300_000     # step 1's work ran 3.2 ms, the others 0.3 ms
+        work = {1: 3_200_000, 6: 3_400_000}.get(n, 300_000)         # steps 1 and 6 take over 3 ms of wall time
+        clock.now += work
+        cpu["off"] += 3_000_000 if n == 6 else 0                    # step 6's: 3 ms of it the CPU was elsewhere
     summary = pacer.summary()
-    assert summary["late_steps"] == 2 and summary["late_steps_after_overrun"] == 1     # step 2, not step 3
-    assert pacer.lateness_ns[2] > MS and pacer.lateness_ns[3] > MS
-    assert summary["step_work_max"] == pytest.approx(3.2e-3, abs=5e-6)
+    late = [n for n in range(10) if pacer.lateness_ns[n] > MS]
+    assert late == [2, 3, 7] and summary["late_steps"] == 3
+    assert summary["late_steps_rig"] == 1 and summary["late_steps_host"] == 2        # step 2; steps 3 and 7
+    assert summary["step_work_max"] == pytest.approx(3.4e-3, abs=5e-6)
     assert summary["step_work_p50"] == pytest.approx(0.3e-3, abs=5e-6)
 
 

@@ -37,7 +37,7 @@ def test_a_lockstep_run_replays_without_a_difference_and_another_dut_shows_its_o
 def test_over_the_hub_the_replay_drives_the_dut_process_itself(tmp_path, start_hub, spawn, capsys):
     """The same DUT process (serving the run, then the replay) decides the same; a DUT process with a lower
     threshold on the bus shows its own events, so the replay asked the bus, not a node of its own; with no DUT on
-    the bus the replay ends in one line, exit 3."""
+    the bus the replay ends in one line, exit 3; an in-process run's log is refused, exit 2."""
     _, port = start_hub()
     bus = f"hub:127.0.0.1:{port}"
     node = [sys.executable, "-m", "contact.continuum", "--bus", bus, "--preset", "tuned-moving", "--idle-timeout", "1"]
@@ -50,6 +50,11 @@ def test_over_the_hub_the_replay_drives_the_dut_process_itself(tmp_path, start_h
     assert same.steps == 2000 and same.command_steps == 1999 and same.realtime_events >= 1
     assert same.differences == 0 and same.lockstep_events == same.realtime_events
     assert dut.wait(timeout=30) == 0, dut.stderr.read()
+    # an in-process run's log (wire order): a DUT process would take a burst's tail after the SYNC, not before it
+    in_process = write_outputs(run_plan(loaded, RunOptions(out_dir=str(tmp_path / "lockstep"))), tmp_path / "lockstep")
+    capsys.readouterr()
+    assert main(argparse.Namespace(run=str(in_process), out=None, bus=bus, timeout=30.0)) == 2
+    assert "the run's DUT was in the rig's process" in capsys.readouterr().err
     spawn(node + ["--config", json.dumps({"thresholds": {"dim": 0.05}})], stderr=subprocess.PIPE, text=True)
     keener = tmp_path / "keener.json"
     assert main(argparse.Namespace(run=str(folder), out=str(keener), bus=bus, timeout=30.0)) == 1

@@ -97,46 +97,66 @@ def _accept(args: argparse.Namespace, interrupts) -> int:
             return code
         from harness.acceptance.pack import write_pack
 
-        with interrupts.shielded():
+        with interrupts.shielded():          # but for each replay's wait on the DUT, which an interrupt ends
             if not args.no_replay:
-                _replay(ran, runs, args)
+                _replay(ran, runs, args, interrupts)
             write_pack([runs / result.plan for result in results], out, _provenance(args, results))
         print(f"{PROG}: wrote {out} ({len(results)} plan{'s' if len(results) > 1 else ''}); check it with "
               f"`{PROG} verify {out}`")
         return code
 
 
-def _replay(ran: list, runs: Path, args: argparse.Namespace) -> None:
+def _replay(ran: list, runs: Path, args: argparse.Namespace, interrupts) -> None:
     """Each run's CAN log replayed in lockstep against the same DUT (harness.replay), into replay.json: the plan's
     node in this process, or with `--dut external` the DUT on the bus, which joins each replay as it joined each
-    run. A run that cannot be replayed says why on stderr and goes into the pack without one."""
-    from harness.replay import ReplayAborted, ReplayError, replay_on_bus, replay_run, write_replay
+    run. A run that cannot be replayed says why on stderr and goes into the pack without one; an interrupt ends
+    the replays (they wait on the DUT) and the pack is written with those done."""
+    from harness.replay import write_replay
 
     judged = [(loaded, result) for loaded, result in ran if result.verdict != "error"]
     for index, (loaded, result) in enumerate(judged):
         try:
-            comparison = (replay_on_bus(runs / result.plan, loaded, args.bus, args.heartbeat_timeout)
-                          if args.dut == "external" else replay_run(runs / result.plan, loaded))
-        except ReplayError as error:
-            print(f"{PROG}: no replay: {error}", file=sys.stderr)
-            continue
-        except ReplayAborted as error:
-            print(f"{PROG}: no replay: {error}", file=sys.stderr)
-            if error.steps == 0:          # no DUT joins: the others would wait as long for nothing
-                left = len(judged) - index - 1
-                print(f"{PROG}: a DUT process serves a run and a replay per plan: start it with "
-                      f"`--runs {2 * len(ran)}`, or pack with --no-replay"
-                      + (f" ({left} more replay{'s' if left > 1 else ''} not tried)" if left else ""),
-                      file=sys.stderr)
-                return
-            continue
-        except Exception as error:         # the DUT node raised: the runs are evidence still, the pack goes on
-            print(f"{PROG}: no replay of {result.plan}: the node failed: {type(error).__name__}: {error}",
+            with interrupts.interruptible():
+                comparison = _replay_one(loaded, runs / result.plan, args, len(ran))
+        except KeyboardInterrupt:
+            print(f"{PROG}: interrupted: {len(judged) - index} run{'s' if len(judged) - index > 1 else ''} not "
+                  f"replayed", file=sys.stderr)
+            return
+        except _NoDut as missing:
+            left = len(judged) - index - 1
+            print(f"{PROG}: {missing}" + (f" ({left} more replay{'s' if left > 1 else ''} not tried)" if left else ""),
                   file=sys.stderr)
+            return
+        if comparison is None:
             continue
         write_replay(runs / result.plan, comparison)
         print(f"{PROG}: {result.plan} replayed in lockstep against {comparison.against}: {comparison.differences} "
               f"difference{'' if comparison.differences == 1 else 's'} in {comparison.steps} steps", flush=True)
+
+
+class _NoDut(RuntimeError):
+    """No DUT joined a replay on the bus: the replays after it would wait as long for nothing."""
+
+
+def _replay_one(loaded, folder: Path, args: argparse.Namespace, plans: int):
+    """One run's replay (None, said on stderr, when it cannot be had)."""
+    from harness.replay import ReplayAborted, ReplayError, replay_on_bus, replay_run
+
+    try:
+        if args.dut == "external":
+            return replay_on_bus(folder, loaded, args.bus, args.heartbeat_timeout)
+        return replay_run(folder, loaded)
+    except ReplayError as error:
+        print(f"{PROG}: no replay: {error}", file=sys.stderr)
+    except ReplayAborted as error:
+        print(f"{PROG}: no replay: {error}", file=sys.stderr)
+        if not error.joined:
+            raise _NoDut(f"a DUT process serves a run and a replay per plan: start it with `--runs {2 * plans}`, "
+                         f"or pack with --no-replay") from None
+    except Exception as error:         # the DUT node raised: the runs are evidence still, the pack goes on
+        print(f"{PROG}: no replay of {folder.name}: the node failed: {type(error).__name__}: {error}",
+              file=sys.stderr)
+    return None
 
 
 class _run_folder:

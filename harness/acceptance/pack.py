@@ -191,10 +191,10 @@ def _replay_section(runs: list[_Run]) -> str:
 
 
 def _unanswered(replay: dict[str, Any]) -> str:
-    """The SYNCs one side did not answer (the run's DUT too late for the run): not compared, but shown."""
+    """The SYNCs one side did not answer (the run's DUT late or skipping): not compared, but shown."""
     late, lost = replay.get("unanswered_in_run") or 0, replay.get("unanswered_in_replay") or 0
-    parts = [text for count, text in ((late, f"{late} answered too late for the run"),
-                                      (lost, f"{lost} unanswered in the replay")) if count]
+    parts = [text for count, text in ((late, f"{late} SYNCs not answered within the run"),
+                                      (lost, f"{lost} not answered in the replay")) if count]
     return f"; {', '.join(parts)}" if parts else ""
 
 
