@@ -29,7 +29,7 @@ from buscontract.events import EventAssembler
 from buscontract.sync import SyncConvention, SyncSender
 from harness.bus.faults import BuiltFaults, build_bus_faults
 from harness.bus.plant_nodes import ActuatorReceiver, SensorPublisher
-from harness.bus.recorder import Recorder
+from harness.bus.recorder import REALTIME_BLF_CONTAINER, Recorder
 from harness.dut_loader import DutLoadError, load_dut_class
 from harness.environment import Environment
 from harness.instruments.channel import InstrumentError
@@ -220,7 +220,7 @@ class Run:
         listeners = []
         if self.artifact_dir is not None:
             self.artifact_dir.mkdir(parents=True, exist_ok=True)
-            self.recorder = Recorder(self._can_log())
+            self.recorder = Recorder(self._can_log(), REALTIME_BLF_CONTAINER if self.realtime else None)
             listeners.append(self.recorder)
         if self.dut_mode == "external":
             from harness.dut_command import dut_command

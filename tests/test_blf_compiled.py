@@ -20,7 +20,7 @@ from buscontract.sync import EPOCH_UNIX_NS
 from harness import _blf
 from harness.bus.faults import build_bus_faults
 from harness.bus.network import LockstepNetwork
-from harness.bus.recorder import BLF_COMPRESSION_LEVEL, Recorder
+from harness.bus.recorder import BLF_COMPRESSION_LEVEL, REALTIME_BLF_CONTAINER, Recorder
 from harness.bus.vtime import timestamp_of
 
 FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
@@ -273,6 +273,12 @@ def test_the_recorder_writes_hub_frames_as_python_can(tmp_path):
     recorder.close()
     assert (tmp_path / "hub.blf").read_bytes() == python_can_bytes(tmp_path, messages,
                                                                    compression_level=BLF_COMPRESSION_LEVEL)
+    realtime = Recorder(tmp_path / "realtime.blf", REALTIME_BLF_CONTAINER)     # a real-time run's smaller containers
+    for m in messages:
+        realtime(m)
+    realtime.close()
+    assert (tmp_path / "realtime.blf").read_bytes() == python_can_bytes(
+        tmp_path, messages, compression_level=BLF_COMPRESSION_LEVEL, max_container_size=REALTIME_BLF_CONTAINER)
 
 
 # --- the edges python-can has --------------------------------------------------------------------------------------

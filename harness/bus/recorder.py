@@ -17,6 +17,9 @@ from harness.interrupts import INTERRUPTS
 FORMATS = {".blf": "BLF", ".asc": "ASC", ".log": "candump"}
 #: zlib level of can.blf: level 1 deflates these logs about 2x faster than the default 6 for some 16 % more bytes
 BLF_COMPRESSION_LEVEL = 1
+# a step that fills a BLF container deflates it at once: measured here 1.1 ms for python-can's 128 KiB container
+# of a run's frames, a late step in real time; 0.16 ms for 16 KiB, whose log is 2 % larger
+REALTIME_BLF_CONTAINER = 16 * 1024
 
 
 class RecordingError(ValueError):
@@ -27,7 +30,8 @@ class Recorder(can.Listener):
     """A listener writing every frame it is given to one log file; `close()` flushes it readably. Callable (the
     lockstep network's listeners) and a python-can Listener (the hub's)."""
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, blf_container: int | None = None):
+        """`blf_container`: a BLF log's container size [bytes] (default python-can's, 128 KiB)."""
         self.path = Path(path)
         if self.path.suffix not in FORMATS:
             raise RecordingError(f"{self.path}: log format must be one of {', '.join(FORMATS)} "
@@ -38,7 +42,8 @@ class Recorder(can.Listener):
         try:
             if self.path.suffix == ".blf":
                 # python-can's listener methods, in C; deflated fast (docs/decisions/compiled-kernel.md, D-kernel-13)
-                self._writer = _blf.BlfWriter(str(self.path), compression_level=BLF_COMPRESSION_LEVEL)
+                sized = {} if blf_container is None else {"max_container_size": blf_container}
+                self._writer = _blf.BlfWriter(str(self.path), compression_level=BLF_COMPRESSION_LEVEL, **sized)
             else:
                 self._writer = can.Logger(str(self.path))
         finally:
