@@ -217,8 +217,8 @@ def replayed_decisions(steps, contract: str, command_ids: frozenset[int], node, 
 def compare(realtime: Decisions, lockstep: Decisions, steps: int, last_ns: int) -> ReplayComparison:
     """Events matched one to one (one detector, within TIME_MATCH_S, the same magnitude); commands step by step over
     the steps both answered, a step with a command on one side only differing too (but the run's last, whose
-    command a log may lack). A SYNC answered on one side only is counted apart: the DUT answered it too late for
-    the run (its timing, which the run's measurements judge), or the replay's DUT did not answer it."""
+    command a log may lack). A SYNC answered on one side only is counted apart: the run's DUT answered it too late
+    for the run or skipped it (its timing, which the run's measurements judge), or the replay's DUT did not."""
     def unmatched(ours, theirs):
         left, out = list(theirs), []
         for detector, t, magnitude in ours:
