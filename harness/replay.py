@@ -22,7 +22,7 @@ from buscontract.sync import SyncConvention
 from harness.bus.recorder import read_log
 from harness.bus.vtime import virtual_ns_of
 from harness.json_values import json_safe as _finite
-from harness.rigbus import BusLost, DutError, DutRefused, ExternalRig, QueuedEndpoint
+from harness.rigbus import BusLost, DutError, DutRefused, DutTimeout, ExternalRig, QueuedEndpoint
 
 MAIN_CHANNEL = 1
 TIME_MATCH_S = 0.0015        # two detections of one detector within 1.5 ms are one decision (a step and a half)
@@ -341,10 +341,11 @@ def replay_on_bus(folder: Path, loaded, spec: str, timeout: float) -> ReplayComp
     except DutRefused as error:
         raise ReplayError(str(error)) from None
     except (DutError, BusLost) as error:
+        no_dut = isinstance(error, DutTimeout) and rig.dut_version is None
         raise ReplayAborted(f"the replay of {folder} ended after {driver.steps} steps: {error}", driver.steps,
-                            joined=rig.dut_version is not None) from None
+                            joined=not no_dut) from None
     except ValueError as error:                 # a logged frame this bus cannot carry (an FD frame on classic CAN)
-        raise ReplayError(f"{folder}: a logged frame cannot go out on {spec}: {error}") from None
+        raise ReplayError(f"{folder}: a logged frame cannot be replayed on {spec}: {error}") from None
     finally:
         rig.close()
     replayed = logged_decisions(wire, run.contract, run.command_ids, "send", run.phase_ns)
@@ -377,8 +378,9 @@ class _LockstepDriver:
 def _fresh(logged: can.Message) -> can.Message:
     """A logged frame to send again: its id, payload and format, not the log's stamp, channel or direction."""
     return can.Message(arbitration_id=logged.arbitration_id, is_extended_id=logged.is_extended_id,
-                       is_fd=logged.is_fd, bitrate_switch=logged.bitrate_switch, data=bytes(logged.data),
-                       check=False)
+                       is_remote_frame=logged.is_remote_frame, is_fd=logged.is_fd,
+                       bitrate_switch=logged.bitrate_switch, error_state_indicator=logged.error_state_indicator,
+                       dlc=logged.dlc, data=bytes(logged.data), check=False)
 
 
 def _run_dut(folder: Path) -> dict[str, Any]:

@@ -276,3 +276,42 @@ def test_acceptance_refuses_a_runs_folder_that_holds_files_before_running(tmp_pa
     plan = str(Path(__file__).resolve().parents[1] / "test_plans" / "acceptance" / "tendril-estop.toml")
     assert harness(["acceptance", plan, "--runs", str(runs), "--out", str(tmp_path / "pack.zip")]) == 2
     assert "--runs" in capsys.readouterr().err and not (tmp_path / "pack.zip").exists()
+
+
+SHORT_REALTIME = """[plan]
+name = "short-realtime"
+plant = "tendril"
+mode = "realtime"
+duration = 0.3
+seed = 3
+
+[dut]
+node = "contact.continuum:ContinuumNode"
+preset = "tuned-moving"
+"""
+
+
+def test_an_interrupt_during_the_replays_ends_them_and_the_pack_is_written(tmp_path, monkeypatch, capsys):
+    """The replays wait on the DUT; Ctrl-C there ends them, and the runs, complete, are packed without them."""
+    import signal
+    import time
+
+    from harness import replay
+    from harness.cli import main as harness
+
+    def interrupted_replay(folder, loaded):
+        os.kill(os.getpid(), signal.SIGINT)
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:     # the signal is raised here, in the replay's interruptible region
+            pass
+        raise AssertionError("SIGINT was not delivered during the replay")
+
+    monkeypatch.setattr(replay, "replay_run", interrupted_replay)
+    plan = tmp_path / "short.toml"
+    plan.write_text(SHORT_REALTIME)
+    out = tmp_path / "pack.zip"
+    assert harness(["acceptance", str(plan), "--out", str(out), "--no-progress"]) == 0
+    assert "interrupted: 1 run not replayed" in capsys.readouterr().err
+    names = set(entries(out))
+    assert "runs/short-realtime/result.json" in names and "runs/short-realtime/replay.json" not in names
+    assert verify_pack(out).ok

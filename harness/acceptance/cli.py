@@ -99,10 +99,18 @@ def _accept(args: argparse.Namespace, interrupts) -> int:
 
         with interrupts.shielded():          # but for each replay's wait on the DUT, which an interrupt ends
             if not args.no_replay:
-                _replay(ran, runs, args, interrupts)
+                if interrupts.take():        # a signal as the last run's outputs were written: no replay waits
+                    print(f"{PROG}: interrupted: the runs are packed without their replays", file=sys.stderr)
+                else:
+                    _replay(ran, runs, args, interrupts)
+            before = interrupts.received
             write_pack([runs / result.plan for result in results], out, _provenance(args, results))
+            interrupts.take()                # a signal while packing: the pack is whole, the signal is only said
+            late = interrupts.received > before
         print(f"{PROG}: wrote {out} ({len(results)} plan{'s' if len(results) > 1 else ''}); check it with "
               f"`{PROG} verify {out}`")
+        if late:
+            print(f"{PROG}: interrupted while packing: the pack was written whole", file=sys.stderr)
         return code
 
 
