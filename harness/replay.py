@@ -35,11 +35,11 @@ class ReplayError(ValueError):
 
 class ReplayAborted(RuntimeError):
     """The replay over a bus could not finish: no DUT joined (`joined` False), it stopped answering, a second one
-    answered, or the bus went away; `steps`: the steps it made."""
+    answered, or the bus went away (the message says after how many steps)."""
 
-    def __init__(self, message: str, steps: int, joined: bool):
+    def __init__(self, message: str, joined: bool):
         super().__init__(message)
-        self.steps, self.joined = steps, joined
+        self.joined = joined
 
 
 class _ReplayBus(QueuedEndpoint):
@@ -342,7 +342,7 @@ def replay_on_bus(folder: Path, loaded, spec: str, timeout: float) -> ReplayComp
         raise ReplayError(str(error)) from None
     except (DutError, BusLost) as error:
         no_dut = isinstance(error, DutTimeout) and rig.dut_version is None
-        raise ReplayAborted(f"the replay of {folder} ended after {driver.steps} steps: {error}", driver.steps,
+        raise ReplayAborted(f"the replay of {folder} ended after {driver.steps} steps: {error}",
                             joined=not no_dut) from None
     except ValueError as error:                 # a logged frame this bus cannot carry (an FD frame on classic CAN)
         raise ReplayError(f"{folder}: a logged frame cannot be replayed on {spec}: {error}") from None
